@@ -1,0 +1,443 @@
+"""Step-response and load-disturbance metrics of recorded signals (pure numpy, no FMI).
+
+Definitions (all times in s, measured from the step instant ``t_step``, default ``t[0]``;
+``step = r - y0``; the *band* is ``tolerance * |step|``, 2 % by default):
+
+overshoot_pct
+    ``100 * max(0, max((y - y0) / step) - 1)`` over the reference window
+    ``[t_step, t_d)`` (the whole signal when there is no disturbance).
+rise_time_s
+    time from the first crossing of 10 % to the first crossing of 90 % of the step
+    (linear interpolation between samples); ``inf`` when 90 % is never reached.
+settling_time_s
+    the instant the error ``r - y`` enters the band for the last time within the
+    reference window (interpolated), i.e. the last time it leaves ``±band`` going
+    backwards; ``0`` when it never leaves, ``inf`` when still outside at the window end.
+steady_state_error
+    ``r - mean(y)`` over the last ``ss_fraction`` (5 %) of the reference window
+    (the window ends at ``t_d`` when there is a disturbance, at ``t[-1]`` otherwise).
+disturbance_peak
+    the signed deviation ``y - y_pre`` of largest magnitude for ``t >= t_d``, where
+    ``y_pre`` is the pre-disturbance steady value (the mean used for the
+    steady-state error); NaN without a disturbance.
+recovery_time_s
+    time from ``t_d`` until ``|y - y_pre|`` enters the band (same width as for
+    settling) for the last time; ``0`` when it never leaves the band, ``inf`` when
+    it has not recovered at ``t[-1]``; NaN without a disturbance.
+iae
+    ``∫ |r - y| dt`` over ``[t_step, t[-1]]`` by the trapezoid rule (rad·s for a joint angle).
+peak_torque
+    ``max |tau|`` over ``[t_step, t[-1]]``; NaN when no torque signal is given.
+
+Metrics that need a non-zero step (overshoot, rise, settling, recovery) are NaN when
+``step == 0``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from robopid.errors import RobopidError
+
+__all__ = [
+    "MetricsError",
+    "StepMetrics",
+    "MetricsRow",
+    "step_metrics",
+    "metrics_table",
+    "format_metrics_markdown",
+    "read_results_csv",
+    "split_variants",
+    "joint_columns",
+]
+
+
+class MetricsError(RobopidError, ValueError):
+    """Signals that the metrics cannot be computed from (wrong shape, non-monotone time, ...)."""
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Metrics of one joint's step response (see the module docstring for definitions)."""
+
+    overshoot_pct: float
+    rise_time_s: float
+    settling_time_s: float
+    steady_state_error: float
+    iae: float
+    disturbance_peak: float
+    recovery_time_s: float
+    peak_torque: float
+
+
+@dataclass(frozen=True)
+class MetricsRow:
+    """One row of a metrics table: a variant's label, the joint index (1-based) and its metrics."""
+
+    variant: str
+    joint: int
+    reference: float
+    metrics: StepMetrics
+
+
+def _check_signal(t, y, name: str) -> tuple[np.ndarray, np.ndarray]:
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if t.ndim != 1 or t.size < 2:
+        raise MetricsError(f"time must be a 1-D array with at least 2 samples, got shape {t.shape}")
+    if y.shape != t.shape:
+        raise MetricsError(f"wrong size of {name}: expected {t.shape} like time, got {y.shape}")
+    if not np.all(np.isfinite(t)):
+        raise MetricsError("time contains non-finite values")
+    if np.any(np.diff(t) <= 0.0):
+        k = int(np.argmax(np.diff(t) <= 0.0))
+        raise MetricsError(
+            f"time must be strictly increasing: t[{k}] = {t[k]:.16g} >= t[{k + 1}] = {t[k + 1]:.16g}"
+        )
+    return t, y
+
+
+def _first_crossing(t: np.ndarray, x: np.ndarray, level: float) -> float:
+    """First time x(t) >= level, linearly interpolated; inf if never."""
+    above = np.nonzero(x >= level)[0]
+    if above.size == 0:
+        return math.inf
+    k = int(above[0])
+    if k == 0:
+        return float(t[0])
+    x0, x1 = x[k - 1], x[k]
+    return float(t[k - 1] + (level - x0) * (t[k] - t[k - 1]) / (x1 - x0))
+
+
+def _last_entry(t: np.ndarray, a: np.ndarray, band: float) -> float:
+    """Time a(t) = |error| enters [0, band] for the last time (interpolated).
+
+    Returns t[0] if a never exceeds band, inf if a[-1] > band.
+    """
+    outside = np.nonzero(a > band)[0]
+    if outside.size == 0:
+        return float(t[0])
+    k = int(outside[-1])
+    if k == t.size - 1:
+        return math.inf
+    a0, a1 = a[k], a[k + 1]
+    return float(t[k] + (a0 - band) * (t[k + 1] - t[k]) / (a0 - a1))
+
+
+def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+
+
+def step_metrics(
+    t,
+    y,
+    y0: float | None = None,
+    reference: float = 1.0,
+    disturbance_time: float | None = None,
+    tau=None,
+    t_step: float | None = None,
+    tolerance: float = 0.02,
+    ss_fraction: float = 0.05,
+) -> StepMetrics:
+    """Step-response and disturbance metrics of one signal.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Strictly increasing time, s.
+    y : array_like, shape (N,)
+        Response (e.g. a joint angle, rad).
+    y0 : float, optional
+        Initial value the step starts from; default ``y`` at ``t_step``.
+    reference : float
+        Set point r (same unit as y).
+    disturbance_time : float, optional
+        Instant t_d the load disturbance starts, s; ``None`` for none.
+    tau : array_like, shape (N,), optional
+        Torque signal (N·m) for ``peak_torque``.
+    t_step : float, optional
+        Instant of the reference step, s; default ``t[0]``.
+    tolerance : float
+        Relative half-width of the settling/recovery band (0.02 = 2 % of the step).
+    ss_fraction : float
+        Fraction of the reference window (at its end) averaged for the steady value.
+
+    Returns
+    -------
+    StepMetrics
+        See the module docstring for the exact definitions.
+    """
+    t, y = _check_signal(t, y, "y")
+    if not np.all(np.isfinite(y)):
+        raise MetricsError("response y contains non-finite values (diverged simulation?)")
+    if not 0.0 < tolerance < 1.0:
+        raise MetricsError(f"tolerance must be in (0, 1), got {tolerance!r}")
+    if not 0.0 < ss_fraction <= 1.0:
+        raise MetricsError(f"ss_fraction must be in (0, 1], got {ss_fraction!r}")
+    t_step = float(t[0]) if t_step is None else float(t_step)
+    if not t[0] <= t_step < t[-1]:
+        raise MetricsError(f"t_step = {t_step:.16g} s outside the signal's time range [{t[0]:.16g}, {t[-1]:.16g}] s")
+    active = t >= t_step
+    ta, ya = t[active], y[active]
+    if y0 is None:
+        y0 = float(np.interp(t_step, t, y))
+    r = float(reference)
+    step = r - float(y0)
+
+    if disturbance_time is not None:
+        t_d = float(disturbance_time)
+        if not ta[0] < t_d <= ta[-1]:
+            raise MetricsError(
+                f"disturbance_time = {t_d:.16g} s outside the signal's time range ({ta[0]:.16g}, {ta[-1]:.16g}] s"
+            )
+        ref_win = ta < t_d
+    else:
+        t_d = None
+        ref_win = np.ones(ta.shape, dtype=bool)
+    if np.count_nonzero(ref_win) < 2:
+        raise MetricsError("fewer than 2 samples before the disturbance: cannot evaluate the step response")
+    tw, yw = ta[ref_win], ya[ref_win]
+
+    # steady value: mean over the last ss_fraction of the reference window
+    t_end = t_d if t_d is not None else float(tw[-1])
+    ss_start = t_end - ss_fraction * (t_end - float(tw[0]))
+    ss_mask = tw >= ss_start
+    if not np.any(ss_mask):
+        ss_mask[-1] = True
+    y_pre = float(np.mean(yw[ss_mask]))
+    sse = r - y_pre
+
+    iae = _trapezoid(np.abs(r - ya), ta)
+    if tau is not None:
+        _, tau_arr = _check_signal(t, tau, "tau")
+        peak_torque = float(np.max(np.abs(tau_arr[active])))
+    else:
+        peak_torque = math.nan
+
+    nan = math.nan
+    if step == 0.0:
+        overshoot = rise = settling = nan
+        band = nan
+    else:
+        band = tolerance * abs(step)
+        yn = (yw - float(y0)) / step
+        overshoot = 100.0 * max(0.0, float(np.max(yn)) - 1.0)
+        t10 = _first_crossing(tw, yn, 0.1)
+        t90 = _first_crossing(tw, yn, 0.9)
+        rise = t90 - t10 if math.isfinite(t90) else math.inf
+        entry = _last_entry(tw, np.abs(r - yw), band)
+        settling = entry - t_step if math.isfinite(entry) else math.inf
+
+    if t_d is None:
+        dist_peak = recovery = nan
+    else:
+        after = ta >= t_d
+        dev = ya[after] - y_pre
+        k = int(np.argmax(np.abs(dev)))
+        dist_peak = float(dev[k])
+        if math.isnan(band):
+            recovery = nan
+        else:
+            entry = _last_entry(ta[after], np.abs(dev), band)
+            recovery = entry - t_d if math.isfinite(entry) else math.inf
+
+    return StepMetrics(
+        overshoot_pct=overshoot,
+        rise_time_s=rise,
+        settling_time_s=settling,
+        steady_state_error=sse,
+        iae=iae,
+        disturbance_peak=dist_peak,
+        recovery_time_s=recovery,
+        peak_torque=peak_torque,
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# results tables
+
+_INDEXED = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
+
+
+def joint_columns(columns, prefix: str) -> list[int]:
+    """Sorted joint indices i for which a column ``f"{prefix}[i]"`` exists (e.g. prefix ``plant.q``)."""
+    out = []
+    for name in columns:
+        m = _INDEXED.match(name)
+        if m and m.group("base") == prefix:
+            out.append(int(m.group("index")))
+    return sorted(out)
+
+
+def split_variants(results: Mapping[str, Sequence]) -> list[tuple[str, dict[str, np.ndarray]]]:
+    """Split a results table into ``[(label, columns), ...]`` in order of first appearance.
+
+    Parameters
+    ----------
+    results : mapping of column name to array, shape (N,) each
+        As read from ``results.csv``: a ``variant`` column (labels) and ``time`` (s).
+        Without a ``variant`` column the whole table is one variant labelled ``""``.
+    """
+    if "time" not in results:
+        raise MetricsError(f"results table has no 'time' column; columns: {sorted(results)}")
+    n = len(results["time"])
+    for name, col in results.items():
+        if len(col) != n:
+            raise MetricsError(f"results column {name!r} has {len(col)} rows, 'time' has {n}")
+    if "variant" not in results:
+        return [("", {k: np.asarray(v, dtype=np.float64) for k, v in results.items()})]
+    labels = np.asarray(results["variant"]).astype(str)
+    order: list[str] = []
+    for lab in labels:
+        if not order or order[-1] != lab:
+            if lab in order:
+                raise MetricsError(f"rows of variant {lab!r} are not contiguous in the results table")
+            order.append(lab)
+    out = []
+    for lab in order:
+        mask = labels == lab
+        cols = {k: np.asarray(v)[mask].astype(np.float64) for k, v in results.items() if k != "variant"}
+        out.append((lab, cols))
+    return out
+
+
+def _per_joint(value, joints: Sequence[int], name: str) -> dict[int, float | None]:
+    if value is None:
+        return {j: None for j in joints}
+    if np.isscalar(value):
+        return {j: float(value) for j in joints}
+    if isinstance(value, Mapping):
+        return {j: (None if value.get(j) is None else float(value[j])) for j in joints}
+    arr = list(value)
+    if len(arr) != len(joints):
+        raise MetricsError(f"{name} has {len(arr)} values, expected one per joint ({len(joints)}: {list(joints)})")
+    return {j: float(v) for j, v in zip(joints, arr)}
+
+
+def metrics_table(
+    results: Mapping[str, Sequence],
+    reference,
+    joints: Sequence[int] | None = None,
+    disturbance_time: float | None = None,
+    signal: str = "plant.q",
+    torque: str | None = "controller.tau",
+    y0=None,
+    tolerance: float = 0.02,
+) -> list[MetricsRow]:
+    """Metrics per variant × joint of a results table.
+
+    Parameters
+    ----------
+    results : mapping of column name to array, shape (N,) each
+        Columns ``variant``, ``time`` (s), ``f"{signal}[i]"``, optionally ``f"{torque}[i]"``.
+    reference : float or sequence of float (one per joint) or mapping joint -> float
+        Set points r_i (rad).
+    joints : sequence of int, optional
+        1-based joint indices; default every index with a ``signal`` column.
+    disturbance_time : float, optional
+        Start of the load disturbance, s.
+    signal, torque : str
+        Column prefixes of the response and the torque (``torque=None``: no peak torque).
+    y0 : float or sequence, optional
+        Initial values; default each variant's first sample.
+    tolerance : float
+        Relative band for settling and recovery (0.02 = 2 %).
+
+    Returns
+    -------
+    list of MetricsRow
+        Variants in order of appearance, joints ascending within each variant.
+    """
+    if joints is None:
+        joints = joint_columns(results.keys(), signal)
+        if not joints:
+            raise MetricsError(f"results table has no column {signal}[i]; columns: {sorted(results)}")
+    joints = [int(j) for j in joints]
+    refs = _per_joint(reference, joints, "reference")
+    starts = _per_joint(y0, joints, "y0")
+    rows = []
+    for label, cols in split_variants(results):
+        for j in joints:
+            name = f"{signal}[{j}]"
+            if name not in cols:
+                raise MetricsError(f"results table has no column {name!r} (variant {label!r})")
+            if refs[j] is None:
+                raise MetricsError(f"no reference value for joint {j}")
+            tau_col = None if torque is None else cols.get(f"{torque}[{j}]")
+            m = step_metrics(
+                cols["time"],
+                cols[name],
+                y0=starts[j],
+                reference=refs[j],
+                disturbance_time=disturbance_time,
+                tau=tau_col,
+                tolerance=tolerance,
+            )
+            rows.append(MetricsRow(variant=label, joint=j, reference=refs[j], metrics=m))
+    return rows
+
+
+_HEADERS = {
+    "overshoot_pct": "overshoot %",
+    "rise_time_s": "rise 10-90 % (s)",
+    "settling_time_s": "settling 2 % (s)",
+    "steady_state_error": "ss error",
+    "iae": "IAE",
+    "disturbance_peak": "dist. peak",
+    "recovery_time_s": "recovery (s)",
+    "peak_torque": "peak |tau|",
+}
+
+
+def _fmt(x: float) -> str:
+    if math.isnan(x):
+        return "–"
+    if math.isinf(x):
+        return "not reached"
+    return f"{x:.4g}"
+
+
+def format_metrics_markdown(rows: Sequence[MetricsRow], joint_symbol: str = "q") -> str:
+    """Render metrics rows as a GitHub-flavoured markdown table (one line per variant × joint)."""
+    names = [f.name for f in fields(StepMetrics)]
+    head = "| variant | joint | " + " | ".join(_HEADERS[n] for n in names) + " |"
+    sep = "|" + "---|" * (len(names) + 2)
+    lines = [head, sep]
+    for row in rows:
+        vals = asdict(row.metrics)
+        lines.append(
+            f"| {row.variant} | {joint_symbol}{row.joint} | " + " | ".join(_fmt(vals[n]) for n in names) + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def read_results_csv(path) -> dict[str, np.ndarray]:
+    """Read a ``results.csv`` into ``{column: array}``: ``variant`` as str, every other column float64."""
+    path = Path(path)
+    try:
+        with path.open(newline="") as fh:
+            reader = csv.reader(fh)
+            header = next(reader)
+            data = list(reader)
+    except FileNotFoundError:
+        raise MetricsError(f"results file not found: {path}") from None
+    except StopIteration:
+        raise MetricsError(f"results file is empty: {path}") from None
+    out: dict[str, np.ndarray] = {}
+    for k, name in enumerate(header):
+        col = [row[k] for row in data]
+        if name == "variant":
+            out[name] = np.asarray(col, dtype=str)
+        else:
+            try:
+                out[name] = np.asarray(col, dtype=np.float64)
+            except ValueError as exc:
+                raise MetricsError(f"{path}: column {name!r} is not numeric ({exc})") from None
+    return out

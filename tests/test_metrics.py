@@ -1,0 +1,197 @@
+"""Metrics against analytic signals (no FMI)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import optimize, signal
+
+from robopid.errors import RobopidError
+from robopid.metrics import (
+    MetricsError,
+    format_metrics_markdown,
+    metrics_table,
+    read_results_csv,
+    step_metrics,
+)
+
+
+def test_first_order_step():
+    tau = 0.7
+    t = np.linspace(0.0, 30 * tau, 200_001)
+    y = 1.0 - np.exp(-t / tau)
+    m = step_metrics(t, y, y0=0.0, reference=1.0)
+    assert m.overshoot_pct == 0.0
+    assert m.rise_time_s == pytest.approx(tau * math.log(9.0), rel=1e-6)
+    assert m.settling_time_s == pytest.approx(tau * math.log(50.0), rel=1e-6)
+    assert m.iae == pytest.approx(tau * (1.0 - math.exp(-30.0)), rel=1e-6)
+    assert m.steady_state_error == pytest.approx(0.0, abs=1e-6)
+    assert math.isnan(m.disturbance_peak) and math.isnan(m.recovery_time_s)
+    assert math.isnan(m.peak_torque)
+
+
+def test_first_order_step_scaled_and_negative():
+    # a step from y0 = 2 down to r = -1: same normalised metrics
+    tau = 0.3
+    t = np.linspace(0.0, 20 * tau, 100_001)
+    y = 2.0 - 3.0 * (1.0 - np.exp(-t / tau))
+    m = step_metrics(t, y, reference=-1.0)
+    assert m.overshoot_pct == 0.0
+    assert m.rise_time_s == pytest.approx(tau * math.log(9.0), rel=1e-5)
+    assert m.settling_time_s == pytest.approx(tau * math.log(50.0), rel=1e-5)
+    assert m.iae == pytest.approx(3.0 * tau, rel=1e-5)
+
+
+@pytest.mark.parametrize("zeta", [0.2, 0.5, 0.7])
+def test_underdamped_second_order_overshoot(zeta):
+    wn = 3.0
+    wd = wn * math.sqrt(1 - zeta**2)
+    phi = math.acos(zeta)
+    t = np.linspace(0.0, 40.0 / (zeta * wn), 400_001)
+    y = 1.0 - np.exp(-zeta * wn * t) / math.sqrt(1 - zeta**2) * np.sin(wd * t + phi)
+    m = step_metrics(t, y, y0=0.0, reference=1.0)
+    expected = 100.0 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
+    assert m.overshoot_pct == pytest.approx(expected, abs=1e-3)
+    # settling: the last instant the envelope-modulated error equals 2 %, found by brute force
+    err = lambda s: np.exp(-zeta * wn * s) / math.sqrt(1 - zeta**2) * np.sin(wd * s + phi)  # noqa: E731
+    fine = np.linspace(0.0, 40.0 / (zeta * wn), 4_000_001)
+    k = np.nonzero(np.abs(err(fine)) > 0.02)[0][-1]
+    ts = optimize.brentq(lambda s: abs(err(s)) - 0.02, fine[k], fine[k + 1])
+    assert m.settling_time_s == pytest.approx(ts, abs=1e-4)
+
+
+@pytest.mark.parametrize("lam", [0.5, 0.1])
+def test_closed_loop_lambda_response(lam):
+    """(λs/4 + 1)/(λs + 1)^4: the paper's nominal reference response, simulated by scipy."""
+    sys = signal.lti([lam / 4.0, 1.0], np.poly1d([lam, 1.0]) ** 4)
+    t = np.linspace(0.0, 40.0 * lam, 40_001)
+    t, y = signal.step(sys, T=t)
+
+    # analytic step response, x = t/λ (partial fractions by hand, independent of scipy)
+    def yan(tt):
+        x = tt / lam
+        return 1.0 - np.exp(-x) * (1 + x + x**2 / 2 + x**3 / 6) + x**3 * np.exp(-x) / 24.0
+
+    np.testing.assert_allclose(y, yan(t), atol=1e-9)
+    m = step_metrics(t, y, y0=0.0, reference=1.0)
+    t10 = optimize.brentq(lambda s: yan(s) - 0.1, 1e-9, 40 * lam)
+    t90 = optimize.brentq(lambda s: yan(s) - 0.9, 1e-9, 40 * lam)
+    t98 = optimize.brentq(lambda s: yan(s) - 0.98, 1e-9, 40 * lam)
+    assert m.overshoot_pct < 1e-9  # monotone: dy/dt = e^{-x}(3x³+3x²)/(24λ) > 0
+    assert m.rise_time_s == pytest.approx(t90 - t10, rel=1e-4)
+    assert m.settling_time_s == pytest.approx(t98, rel=1e-4)
+    # IAE = -T'(0) = 4λ - λ/4 for a monotone response
+    assert m.iae == pytest.approx(3.75 * lam, rel=1e-4)
+
+
+def _disturbed_signal():
+    """First-order step (τ = 0.1 s) then y_pre + a·s·e^{-s/τd} after t_d; torque = sine."""
+    tau, t_d, a, tau_d = 0.1, 5.0, 0.4, 0.5
+    t = np.linspace(0.0, 12.0, 120_001)
+    y = 1.0 - np.exp(-t / tau)
+    s = np.clip(t - t_d, 0.0, None)
+    y = y + a * s * np.exp(-s / tau_d)
+    return t, y, t_d, a, tau_d
+
+
+def test_disturbance_metrics():
+    t, y, t_d, a, tau_d = _disturbed_signal()
+    tq = 3.0 * np.sin(2 * np.pi * t) - 0.5
+    m = step_metrics(t, y, y0=0.0, reference=1.0, disturbance_time=t_d, tau=tq)
+    # peak of a·s·e^{-s/τ} at s = τ: a·τ/e
+    assert m.disturbance_peak == pytest.approx(a * tau_d / math.e, rel=1e-6)
+    # recovery: last s with a·s·e^{-s/τ} = 0.02 (band of the unit step), s > τ
+    s_rec = optimize.brentq(lambda s: a * s * np.exp(-s / tau_d) - 0.02, tau_d, 20.0)
+    assert m.recovery_time_s == pytest.approx(s_rec, abs=1e-4)
+    # step metrics use only the pre-disturbance window
+    assert m.settling_time_s == pytest.approx(0.1 * math.log(50.0), rel=1e-5)
+    assert m.steady_state_error == pytest.approx(0.0, abs=1e-9)
+    assert m.peak_torque == pytest.approx(3.5, rel=1e-6)
+    # IAE over the whole signal: τ + ∫ a s e^{-s/τd} ds over [0, 7] = τ + a τd² (1 - e^{-x}(1 + x)), x = 7/τd
+    x = 7.0 / tau_d
+    assert m.iae == pytest.approx(0.1 + a * tau_d**2 * (1 - math.exp(-x) * (1 + x)), rel=1e-5)
+
+
+def test_not_settled_and_not_recovered():
+    t = np.linspace(0.0, 1.0, 1001)
+    y = 1.0 - np.exp(-t / 1.0)  # still 37 % away at t = 1
+    m = step_metrics(t, y, y0=0.0, reference=1.0)
+    assert m.settling_time_s == math.inf
+    assert m.rise_time_s == math.inf
+    y2 = np.where(t < 0.5, 1.0, 1.0 + (t - 0.5))  # ramps away after the disturbance
+    m2 = step_metrics(t, y2, y0=0.0, reference=1.0, disturbance_time=0.5)
+    assert m2.recovery_time_s == math.inf
+    assert m2.disturbance_peak == pytest.approx(0.5)
+
+
+def test_zero_step_gives_nan_step_metrics():
+    t = np.linspace(0.0, 1.0, 11)
+    y = np.zeros_like(t)
+    m = step_metrics(t, y, y0=0.0, reference=0.0)
+    assert math.isnan(m.overshoot_pct) and math.isnan(m.settling_time_s)
+    assert m.iae == 0.0
+
+
+def test_bad_input_is_named():
+    t = np.linspace(0.0, 1.0, 11)
+    with pytest.raises(MetricsError, match="wrong size of y"):
+        step_metrics(t, np.zeros(10))
+    with pytest.raises(MetricsError, match="strictly increasing"):
+        step_metrics(t[::-1], np.zeros(11))
+    with pytest.raises(MetricsError, match="disturbance_time"):
+        step_metrics(t, np.zeros(11), disturbance_time=5.0)
+    with pytest.raises(RobopidError, match="non-finite"):
+        step_metrics(t, np.full(11, np.nan))
+
+
+def _table():
+    t = np.linspace(0.0, 10.0, 10_001)
+    cols = {"variant": [], "time": [], "plant.q[1]": [], "plant.q[2]": [], "controller.tau[1]": [],
+            "controller.tau[2]": []}
+    taus = {"nominal": 0.5, "+10%": 1.0}
+    for label, tau in taus.items():
+        cols["variant"] += [label] * t.size
+        cols["time"] += list(t)
+        cols["plant.q[1]"] += list(1.0 - np.exp(-t / tau))
+        cols["plant.q[2]"] += list(0.5 + 1.5 * (1.0 - np.exp(-t / tau)))
+        cols["controller.tau[1]"] += list(np.exp(-t) * 2.0)
+        cols["controller.tau[2]"] += list(-np.exp(-t) * 4.0)
+    return {k: np.asarray(v) for k, v in cols.items()}, taus
+
+
+def test_metrics_table_rows_per_variant_and_joint(tmp_path):
+    results, taus = _table()
+    rows = metrics_table(results, reference=[1.0, 2.0])
+    assert [(r.variant, r.joint) for r in rows] == [("nominal", 1), ("nominal", 2), ("+10%", 1), ("+10%", 2)]
+    for r in rows:
+        tau = taus[r.variant]
+        assert r.metrics.settling_time_s == pytest.approx(tau * math.log(50.0), rel=1e-3)
+        assert r.metrics.peak_torque == pytest.approx(2.0 if r.joint == 1 else 4.0)
+    md = format_metrics_markdown(rows)
+    assert md.count("\n") == 2 + len(rows)
+    assert "| +10% | q2 |" in md
+    # round trip through a CSV file as written by the master
+    path = tmp_path / "results.csv"
+    names = list(results)
+    with path.open("w") as fh:
+        fh.write(",".join(names) + "\n")
+        for k in range(len(results["time"])):
+            fh.write(",".join(str(results[n][k]) for n in names) + "\n")
+    back = read_results_csv(path)
+    rows2 = metrics_table(back, reference={1: 1.0, 2: 2.0}, joints=[2])
+    assert [r.joint for r in rows2] == [2, 2]
+    assert rows2[0].metrics == rows[1].metrics
+
+
+def test_metrics_table_errors():
+    results, _ = _table()
+    with pytest.raises(MetricsError, match="one per joint"):
+        metrics_table(results, reference=[1.0, 2.0, 3.0])
+    with pytest.raises(MetricsError, match=r"plant\.q\[7\]"):
+        metrics_table(results, reference=1.0, joints=[7])
+    bad = dict(results)
+    bad["variant"] = np.concatenate([results["variant"][:5], results["variant"][5:][::-1]])
+    with pytest.raises(MetricsError, match="not contiguous"):
+        metrics_table(bad, reference=1.0)

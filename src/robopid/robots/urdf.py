@@ -1,0 +1,500 @@
+"""URDF → :class:`~robopid.dynamics.model.ChainModel` (the paper's Rodrigues convention).
+
+The file is parsed by the maintained parser ``yourdfpy`` (meshes are never read). The loader
+then
+
+1. checks the link/joint graph (one root, one parent per link, no loops, known links);
+2. picks the chain: without ``tip`` the moving joints must form a single chain; with
+   ``tip="link"`` the chain is root → tip and every moving joint off it is locked at zero
+   (its subtree becomes a rigid part of the body it hangs from);
+3. computes every link frame at q = 0 from the joint origins (xyz + rpy, URDF convention
+   R = Rz(yaw)·Ry(pitch)·Rx(roll)) and expresses joint axes e_i, joint points O_i, the tool
+   point O_{n+1}, the centres of mass C_i and the inertia tensors J_Ci in the base frame;
+4. merges every link rigidly attached to body i (fixed joints, locked joints) into body i:
+   total mass, common centre of mass, tensor about it (rotated tensors + parallel axis theorem).
+
+Every rejection raises :class:`~robopid.errors.RobotDescriptionError` naming the file and the
+joint/link at fault.
+"""
+
+from __future__ import annotations
+
+import difflib
+import logging
+import os
+import xml.etree.ElementTree as ElementTree
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dynamics.model import PRISMATIC, REVOLUTE, ChainModel, check_inertia
+from ..errors import RobotDescriptionError
+
+__all__ = ["load_chain_model"]
+
+MOVING_TYPES = ("revolute", "continuous", "prismatic")
+UNSUPPORTED_TYPES = ("floating", "planar")
+KNOWN_TYPES = MOVING_TYPES + UNSUPPORTED_TYPES + ("fixed",)
+INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+XACRO_NAMESPACE = "http://www.ros.org/wiki/xacro"
+
+
+@dataclass
+class _Tree:
+    """The URDF graph as yourdfpy parsed it (links/joints by name)."""
+
+    where: str
+    name: str
+    links: dict  # name -> yourdfpy Link
+    joints: dict  # name -> yourdfpy Joint, in file order
+    parent_joint: dict  # child link name -> Joint
+    child_joints: dict  # link name -> list of Joint (file order)
+    root: str
+
+
+def load_chain_model(path, tip: str | None = None, gravity=(0.0, 0.0, -9.81)) -> ChainModel:
+    """Load a URDF file as an open kinematic chain in the paper's convention.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        URDF file (plain URDF; run xacro first).
+    tip : str, optional
+        Name of the chain's tip link. The chain runs from the root link to ``tip``; moving
+        joints off that path are locked at q = 0 (their names end up in
+        ``ChainModel.locked_joints``). The tool point O_{n+1} is the origin of ``tip``.
+        Required when the moving joints branch (e.g. a gripper with two finger joints).
+        Without it the tip is the end of the single moving chain: the child link of the last
+        moving joint, extended to the last link of its fixed descendants when these form a
+        single path (``flange`` → ``tool0``); with several fixed leaves it stays the child
+        link of the last moving joint.
+    gravity : array_like, shape (3,)
+        Gravitational acceleration in the URDF base (root link) frame, m/s².
+
+    Returns
+    -------
+    ChainModel
+        n = number of moving joints on the chain; ``continuous`` joints become revolute
+        joints without position limits. Fixed and locked links are merged into the body
+        they are attached to; the root link's own rigid group (the fixed stand) is dropped.
+
+    Raises
+    ------
+    RobotDescriptionError
+        Missing or malformed file; graph errors (a link with two parents, a loop, several
+        roots, undefined links, duplicate names); moving branches without ``tip``;
+        unknown ``tip``; unknown, ``floating``/``planar`` or ``mimic`` joints on the chain;
+        a moving joint that moves no mass; a non-physical inertia.
+    """
+    where = os.fspath(path)
+    gravity = np.asarray(gravity, dtype=float)
+    if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
+        raise RobotDescriptionError(
+            f"gravity: expected 3 finite values (m/s²), got {np.asarray(gravity).tolist()!r}"
+        )
+    urdf = _parse(where)
+    tree = _build_tree(where, urdf)
+    chain, tool = _select_chain(tree, tip)
+    locked = [j for j in tree.joints.values() if j.type != "fixed" and j not in chain]
+    _check_chain_joints(tree, chain)
+    _check_locked_joints(tree, locked, chain)
+    poses, bodies = _poses_and_bodies(tree, chain, locked)
+    return _assemble(tree, chain, tool, locked, poses, bodies, gravity)
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _parse(where: str):
+    """Parse ``where`` with yourdfpy after strict XML checks; return the yourdfpy.URDF."""
+    if not os.path.exists(where):
+        raise RobotDescriptionError(f"{where}: URDF file not found")
+    if not os.path.isfile(where):
+        raise RobotDescriptionError(f"{where}: not a file (expected a URDF file)")
+    _strict_xml_checks(where)
+    import yourdfpy
+
+    # yourdfpy logs parse problems itself before recovering; errors are ours to report.
+    logger = logging.getLogger("yourdfpy")
+    previous = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        return yourdfpy.URDF.load(
+            where,
+            build_scene_graph=False,
+            build_collision_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except (ValueError, KeyError, AttributeError, TypeError, IndexError) as exc:
+        raise RobotDescriptionError(f"{where}: cannot read URDF ({type(exc).__name__}: {exc})") from exc
+    finally:
+        logger.setLevel(previous)
+
+
+def _strict_xml_checks(where: str) -> None:
+    """Checks yourdfpy does not make (it silently repairs or defaults these).
+
+    yourdfpy re-parses broken XML in lxml's *recover* mode (so a truncated file loads as a
+    truncated robot) and defaults a missing ``ixx``/``iyy``/``izz`` to 1.0 kg·m² and a missing
+    mass value to 0; hence this one strict pass with the standard library's ElementTree.
+    """
+    try:
+        root = ElementTree.parse(where).getroot()
+    except ElementTree.ParseError as exc:
+        raise RobotDescriptionError(f"{where}: malformed XML ({exc})") from exc
+    if root.tag != "robot":
+        raise RobotDescriptionError(f"{where}: root element is <{root.tag}>, expected <robot>")
+    for element in root.iter():
+        if isinstance(element.tag, str) and element.tag.startswith("{" + XACRO_NAMESPACE):
+            raise RobotDescriptionError(
+                f"{where}: contains xacro element <{element.tag.split('}')[1]}>; "
+                "expand it first (xacro file.urdf.xacro > file.urdf)"
+            )
+    for link in root.findall("link"):
+        name = link.get("name")
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        mass = inertial.find("mass")
+        if mass is None or mass.get("value") is None:
+            raise RobotDescriptionError(
+                f"{where}: link {name!r}: <inertial> needs <mass value=...>"
+            )
+        inertia = inertial.find("inertia")
+        if inertia is not None:
+            missing = [a for a in INERTIA_ATTRIBUTES if inertia.get(a) is None]
+            if missing:
+                raise RobotDescriptionError(
+                    f"{where}: link {name!r}: <inertia> lacks attribute(s) {', '.join(missing)} "
+                    f"(URDF requires all of {', '.join(INERTIA_ATTRIBUTES)})"
+                )
+
+
+def _build_tree(where: str, urdf) -> _Tree:
+    """Check the link/joint graph of a parsed URDF and index it."""
+    robot = urdf.robot
+    links: dict = {}
+    for link in robot.links:
+        if link.name in links:
+            raise RobotDescriptionError(f"{where}: link {link.name!r} is defined twice")
+        links[link.name] = link
+    if not links:
+        raise RobotDescriptionError(f"{where}: the robot has no <link>")
+    joints: dict = {}
+    parent_joint: dict = {}
+    child_joints: dict = {name: [] for name in links}
+    for joint in robot.joints:
+        if joint.name in joints:
+            raise RobotDescriptionError(f"{where}: joint {joint.name!r} is defined twice")
+        joints[joint.name] = joint
+        if joint.type not in KNOWN_TYPES:
+            raise RobotDescriptionError(
+                f"{where}: joint {joint.name!r} has unknown type {joint.type!r}; "
+                f"expected one of {', '.join(KNOWN_TYPES)}"
+            )
+        for role, link in (("parent", joint.parent), ("child", joint.child)):
+            if link not in links:
+                raise RobotDescriptionError(
+                    f"{where}: joint {joint.name!r}: {role} link {link!r} is not defined"
+                    + _suggest(link, links)
+                )
+        if joint.parent == joint.child:
+            raise RobotDescriptionError(
+                f"{where}: joint {joint.name!r} connects link {joint.child!r} to itself (closed loop)"
+            )
+        if joint.child in parent_joint:
+            raise RobotDescriptionError(
+                f"{where}: link {joint.child!r} has two parents (joints "
+                f"{parent_joint[joint.child].name!r} and {joint.name!r}): closed kinematic loops "
+                "are not supported"
+            )
+        parent_joint[joint.child] = joint
+        child_joints[joint.parent].append(joint)
+    roots = [name for name in links if name not in parent_joint]
+    if not roots:
+        raise RobotDescriptionError(
+            f"{where}: every link has a parent joint, so the joints form a closed loop"
+        )
+    if len(roots) > 1:
+        raise RobotDescriptionError(
+            f"{where}: the links do not form one tree: {len(roots)} root links "
+            f"({', '.join(repr(r) for r in roots)}); connect them with joints"
+        )
+    root = roots[0]
+    # Everything reachable from the root? (a loop elsewhere leaves links unreachable)
+    seen = set()
+    stack = [root]
+    while stack:
+        link = stack.pop()
+        seen.add(link)
+        stack.extend(j.child for j in child_joints[link])
+    unreachable = [name for name in links if name not in seen]
+    if unreachable:
+        raise RobotDescriptionError(
+            f"{where}: links {', '.join(repr(u) for u in unreachable)} are not connected to "
+            f"the root link {root!r} (closed kinematic loop)"
+        )
+    return _Tree(where, robot.name, links, joints, parent_joint, child_joints, root)
+
+
+def _suggest(name, candidates) -> str:
+    close = difflib.get_close_matches(str(name), list(candidates), n=3, cutoff=0.5)
+    return f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
+
+
+# --------------------------------------------------------------------------- chain
+
+
+def _path_joints(tree: _Tree, link: str) -> list:
+    """Joints on the path root → ``link``, root first."""
+    path = []
+    while link in tree.parent_joint:
+        joint = tree.parent_joint[link]
+        path.append(joint)
+        link = joint.parent
+    return path[::-1]
+
+
+def _default_tool(tree: _Tree, link: str) -> str:
+    """End of the single fixed path below ``link``, or ``link`` itself when it forks."""
+    current = link
+    while True:
+        children = tree.child_joints[current]
+        if not children:
+            return current
+        if len(children) > 1:
+            return link
+        current = children[0].child
+
+
+def _moving(joint) -> bool:
+    return joint.type != "fixed"
+
+
+def _select_chain(tree: _Tree, tip: str | None):
+    """Return (chain joints root first, tool link name)."""
+    where = tree.where
+    if tip is not None:
+        if tip not in tree.links:
+            raise RobotDescriptionError(
+                f"{where}: tip link {tip!r} is not defined" + _suggest(tip, tree.links)
+            )
+        chain = [j for j in _path_joints(tree, tip) if _moving(j)]
+        if not chain:
+            raise RobotDescriptionError(
+                f"{where}: no moving joint between the root link {tree.root!r} and tip {tip!r}"
+            )
+        return chain, tip
+    moving = [j for j in tree.joints.values() if _moving(j)]
+    if not moving:
+        raise RobotDescriptionError(f"{where}: the robot has no moving joint")
+    # A moving leaf: a moving joint with no moving joint below it.
+    below = set()
+    for joint in moving:
+        for ancestor in _path_joints(tree, joint.parent):
+            below.add(ancestor.name)
+    leaves = [j for j in moving if j.name not in below]
+    if len(leaves) > 1:
+        tips = sorted(_default_tool(tree, j.child) for j in leaves)
+        raise RobotDescriptionError(
+            f"{where}: the moving joints branch ({', '.join(repr(j.name) for j in leaves)} "
+            f"end different branches); choose the chain with tip= one of "
+            f"{', '.join(repr(t) for t in tips)}"
+        )
+    last = leaves[0]
+    chain = [j for j in _path_joints(tree, last.child) if _moving(j)]
+    return chain, _default_tool(tree, last.child)
+
+
+def _check_chain_joints(tree: _Tree, chain: list) -> None:
+    where = tree.where
+    for joint in chain:
+        if joint.type in UNSUPPORTED_TYPES:
+            raise RobotDescriptionError(
+                f"{where}: joint {joint.name!r} is {joint.type!r}; robopid models fixed-base "
+                "chains of revolute/prismatic joints (attach the robot with a fixed joint)"
+            )
+        if joint.mimic is not None:
+            raise RobotDescriptionError(
+                f"{where}: joint {joint.name!r} mimics joint {joint.mimic.joint!r}; coupled "
+                "(mimic) joints cannot be generalized coordinates of the chain"
+            )
+        axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
+        norm = float(np.linalg.norm(axis)) if axis.shape == (3,) else 0.0
+        if not np.isfinite(norm) or norm < 1e-12:
+            raise RobotDescriptionError(
+                f"{where}: joint {joint.name!r}: axis {axis.tolist()!r} is not a non-zero 3-vector"
+            )
+
+
+def _check_locked_joints(tree: _Tree, locked: list, chain: list) -> None:
+    where = tree.where
+    chain_names = {j.name for j in chain}
+    for joint in locked:
+        if joint.mimic is not None and joint.mimic.joint in chain_names:
+            raise RobotDescriptionError(
+                f"{where}: joint {joint.name!r} (off the chain, locked) mimics chain joint "
+                f"{joint.mimic.joint!r}; coupled (mimic) joints are not supported"
+            )
+        if joint.type in MOVING_TYPES:
+            axis = np.asarray(joint.axis, dtype=float)
+            if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-12:
+                raise RobotDescriptionError(
+                    f"{where}: joint {joint.name!r}: axis {axis.tolist()!r} is not a non-zero 3-vector"
+                )
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues rotation matrix about unit ``axis`` by ``angle`` rad."""
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+
+
+def _locked_value(joint) -> float:
+    """Position at which an off-chain joint is locked: 0, or a mimic joint's offset."""
+    return float(joint.mimic.offset) if joint.mimic is not None else 0.0
+
+
+def _joint_motion(joint, value: float) -> np.ndarray:
+    """Homogeneous motion of a 1-DOF joint at ``value`` (rad or m) in its own frame."""
+    motion = np.eye(4)
+    if value == 0.0 or joint.type not in MOVING_TYPES:
+        return motion
+    axis = np.asarray(joint.axis, dtype=float)
+    axis = axis / np.linalg.norm(axis)
+    if joint.type == "prismatic":
+        motion[:3, 3] = value * axis
+    else:
+        motion[:3, :3] = _rotation(axis, value)
+    return motion
+
+
+def _poses_and_bodies(tree: _Tree, chain: list, locked: list):
+    """World pose (4×4) of every link frame at q = 0 and the body index it belongs to.
+
+    Body 0 is the fixed stand (the root's rigid group); body i ≥ 1 is moved by chain joint i.
+    """
+    index = {j.name: i + 1 for i, j in enumerate(chain)}
+    locked_names = {j.name for j in locked}
+    poses = {tree.root: np.eye(4)}
+    bodies = {tree.root: 0}
+    stack = [tree.root]
+    while stack:
+        link = stack.pop()
+        for joint in tree.child_joints[link]:
+            origin = joint.origin if joint.origin is not None else np.eye(4)
+            pose = poses[link] @ np.asarray(origin, dtype=float)
+            if joint.name in locked_names:
+                pose = pose @ _joint_motion(joint, _locked_value(joint))
+            poses[joint.child] = pose
+            bodies[joint.child] = index.get(joint.name, bodies[link])
+            stack.append(joint.child)
+    return poses, bodies
+
+
+def _link_inertial(tree: _Tree, name: str, pose: np.ndarray):
+    """(mass kg, COM (3,) m, inertia about COM (3, 3) kg·m²) of a link, in base axes at q = 0."""
+    link = tree.links[name]
+    inertial = link.inertial
+    if inertial is None or inertial.mass is None:
+        return 0.0, pose[:3, 3].copy(), np.zeros((3, 3))
+    mass = float(inertial.mass)
+    inertia = np.zeros((3, 3)) if inertial.inertia is None else np.asarray(inertial.inertia, float)
+    where = f"{tree.where}: link {name!r}"
+    if inertial.inertia is None and mass > 0.0:
+        raise RobotDescriptionError(f"{where}: <inertial> has a mass of {mass:g} kg but no <inertia>")
+    check_inertia(where, mass, inertia)
+    frame = pose @ (np.asarray(inertial.origin, float) if inertial.origin is not None else np.eye(4))
+    rotation = frame[:3, :3]
+    return mass, frame[:3, 3].copy(), rotation @ inertia @ rotation.T
+
+
+def _merge(parts):
+    """Combine rigid parts [(m, c, J_c)] into (m, c, J_c) (parallel axis theorem)."""
+    mass = sum(m for m, _, _ in parts)
+    if mass == 0.0:
+        return 0.0, None, np.zeros((3, 3))
+    com = sum(m * c for m, c, _ in parts) / mass
+    inertia = np.zeros((3, 3))
+    for m, c, tensor in parts:
+        d = c - com
+        inertia += tensor + m * (float(d @ d) * np.eye(3) - np.outer(d, d))
+    return mass, com, 0.5 * (inertia + inertia.T)
+
+
+def _limit(value, default: float) -> float:
+    if value is None:
+        return default
+    value = float(value)
+    return value if np.isfinite(value) else default
+
+
+def _assemble(tree, chain, tool, locked, poses, bodies, gravity) -> ChainModel:
+    where = tree.where
+    n = len(chain)
+    parts = [[] for _ in range(n + 1)]
+    for name in tree.links:
+        parts[bodies[name]].append(_link_inertial(tree, name, poses[name]))
+    merged = [_merge(parts[i + 1]) for i in range(n)]
+
+    origins = np.array([poses[j.child][:3, 3] for j in chain])
+    tool_point = poses[tool][:3, 3]
+    axes = []
+    for joint in chain:
+        axis = np.asarray(joint.axis, dtype=float)
+        axes.append(poses[joint.child][:3, :3] @ (axis / np.linalg.norm(axis)))
+    axes = np.array(axes)
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+
+    distal = np.cumsum([m for m, _, _ in merged][::-1])[::-1]
+    for i, joint in enumerate(chain):
+        if distal[i] <= 0.0:
+            raise RobotDescriptionError(
+                f"{where}: joint {joint.name!r} moves no mass (link {joint.child!r} and "
+                "everything beyond it are massless), so the inertia matrix would be singular; "
+                "give the moved links an <inertial>"
+            )
+
+    mass = np.array([m for m, _, _ in merged])
+    coms = np.array([c if c is not None else origins[i] for i, (_, c, _) in enumerate(merged)])
+    inertia = np.array([tensor for _, _, tensor in merged])
+    next_points = np.vstack([origins[1:], tool_point[None, :]])
+
+    lower, upper, effort, velocity = [], [], [], []
+    for joint in chain:
+        limit = joint.limit
+        if joint.type == "continuous" or limit is None:
+            lower.append(-np.inf)
+            upper.append(np.inf)
+        else:
+            lower.append(_limit(limit.lower, -np.inf))
+            upper.append(_limit(limit.upper, np.inf))
+        # URDF requires effort/velocity; generators write 0 for "unknown": treat ≤ 0 as absent.
+        e = _limit(limit.effort, np.inf) if limit is not None else np.inf
+        v = _limit(limit.velocity, np.inf) if limit is not None else np.inf
+        effort.append(e if e > 0 else np.inf)
+        velocity.append(v if v > 0 else np.inf)
+
+    return ChainModel(
+        name=tree.name,
+        joint_names=tuple(j.name for j in chain),
+        link_names=tuple(j.child for j in chain),
+        joint_types=tuple(PRISMATIC if j.type == "prismatic" else REVOLUTE for j in chain),
+        axis=axes,
+        first_joint_origin=origins[0],
+        joint_to_next=next_points - origins,
+        joint_to_com=coms - origins,
+        mass=mass,
+        inertia_com=inertia,
+        gravity=gravity,
+        tool_name=tool,
+        lower=np.array(lower),
+        upper=np.array(upper),
+        effort=np.array(effort),
+        velocity=np.array(velocity),
+        locked_joints=tuple(j.name for j in locked),
+    )

@@ -112,11 +112,15 @@ def kinematics(P, q):
     C = np.zeros((n, 3))
     J = np.zeros((n, 3, 3))
     T = np.zeros((n, n, 3))
-    R = np.eye(3)
-    Rn = np.empty((3, 3))
-    Rod = np.empty((3, 3))
-    K = np.empty((3, 3))
-    tmp = np.empty(3)
+    work = np.empty((4, 3, 3))  # one allocation for the 3×3 work matrices
+    R = work[0]
+    Rn = work[1]
+    Rod = work[2]
+    K = work[3]
+    for r in range(3):
+        for k in range(3):
+            R[r, k] = 1.0 if r == k else 0.0
+    tmp = Rn[0]  # reused as a 3-vector after the rotations are done
     for r in range(3):
         O[0, r] = P[n, r]
     for i in range(n):
@@ -164,7 +168,7 @@ def kinematics(P, q):
                         acc += R[r, a] * P[i, 11 + 3 * a + b2] * R[k, b2]
                 J[i, r, k] = acc
     # quasi-base vectors (eq 5)
-    d = np.empty(3)
+    d = Rn[1]
     for i in range(n):
         for a in range(i + 1):
             xa = P[a, 3]
@@ -220,16 +224,17 @@ def bias_from(P, qd, W, J, T):
             Wp[a + 1, r] = Wp[a, r] + W[a, r] * qd[a]
     S = np.zeros((n + 1, 3))  # suffix sums of T_γ(i) q̇^γ for the current body
     Td = np.zeros((n, 3))  # Ṫ_α(i)
-    vdot = np.empty(3)
-    wdot = np.empty(3)
-    v = np.empty(3)
-    w = np.empty(3)
-    jw = np.empty(3)
-    jdw = np.empty(3)
-    jwd = np.empty(3)
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    t3 = np.empty(3)
+    scratch = np.empty((10, 3))  # one allocation for all 3-vectors (row views are free)
+    vdot = scratch[0]
+    wdot = scratch[1]
+    v = scratch[2]
+    w = scratch[3]
+    jw = scratch[4]
+    jdw = scratch[5]
+    jwd = scratch[6]
+    t1 = scratch[7]
+    t2 = scratch[8]
+    t3 = scratch[9]
     for i in range(n):
         m = P[i, 10]
         Ji = J[i]

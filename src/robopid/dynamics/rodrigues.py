@@ -69,6 +69,13 @@ class Robot:
 
     # -- argument checks -------------------------------------------------------------------------
     def _vec(self, name: str, value) -> np.ndarray:
+        if (
+            type(value) is np.ndarray
+            and value.dtype == np.float64
+            and value.shape == (self.n,)
+            and value.flags.c_contiguous
+        ):
+            return value
         arr = np.asarray(value, dtype=np.float64)
         if arr.shape != (self.n,):
             raise DimensionError(

@@ -185,7 +185,7 @@ class ChainModel:
             raise RobotDescriptionError(
                 f"mass factors: expected {self.n} values (one per link), got shape {factors.shape}"
             )
-        bad = [(i + 1, f) for i, f in enumerate(factors) if not (np.isfinite(f) and f > 0)]
+        bad = [(i + 1, float(f)) for i, f in enumerate(factors) if not (np.isfinite(f) and f > 0)]
         if bad:
             raise RobotDescriptionError(
                 "mass factors must be finite and > 0: "

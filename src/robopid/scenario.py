@@ -1,0 +1,1017 @@
+"""Scenario files (TOML) → validated frozen dataclasses → runs.
+
+A scenario names its FMU components, how they are connected, the stimuli, the experiment,
+what is recorded, the variants (parameter overrides, e.g. the paper's mass variations),
+the metrics and the figures.  The format is documented key by key in
+``docs/scenario-format.md``.
+
+Everything is validated before anything runs and *all* problems are reported at once
+in one `ScenarioError`, each naming the file and the key path
+(``components.plant.parameters.mass_factr``) and, for unknown keys, the likely intended
+one.  When a component's FMU file exists its modelDescription is read (``fmpy``) and every
+variable name in the scenario is checked against it.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import sys
+import types
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from robopid.errors import RobopidError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "ScenarioError",
+    "Problem",
+    "Scenario",
+    "ScenarioInfo",
+    "ComponentSpec",
+    "ConnectionSpec",
+    "StimulusSpec",
+    "ExperimentSpec",
+    "RecordSpec",
+    "VariantSpec",
+    "MetricsSpec",
+    "FiguresSpec",
+    "ResolvedScenario",
+    "load_scenario",
+    "parse_scenario",
+    "resolve_scenario",
+    "STIMULUS_FIELDS",
+]
+
+Value = float | int | bool | str
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One problem of a scenario file: ``file``, dotted ``key`` path and a message."""
+
+    file: str
+    key: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.file}: {self.key}: {self.message}" if self.key else f"{self.file}: {self.message}"
+
+
+class ScenarioError(RobopidError, ValueError):
+    """A scenario file with one or more problems; ``problems`` lists them all (`Problem`)."""
+
+    def __init__(self, problems: Sequence[Problem]):
+        self.problems = list(problems)
+        body = "\n  ".join(str(p) for p in self.problems)
+        super().__init__(f"{len(self.problems)} problem(s) in scenario:\n  {body}")
+
+
+# ---------------------------------------------------------------------------------------
+# the data model
+
+
+def _frozen(d: Mapping) -> Mapping:
+    return types.MappingProxyType(dict(d))
+
+
+@dataclass(frozen=True)
+class ScenarioInfo:
+    """``[scenario]``: name, description and whether equal names are connected automatically."""
+
+    name: str
+    description: str = ""
+    connect_by_name: bool = True
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    """``[components.<name>]``: an FMU and the values set before initialization.
+
+    ``parameters`` and ``start`` map variable names (array values already expanded to
+    ``name[1..n]``; a scalar for an array name is broadcast when the FMU is read) to values.
+    """
+
+    name: str
+    fmu: Path
+    parameters: Mapping[str, Value] = field(default_factory=lambda: _frozen({}))
+    start: Mapping[str, Value] = field(default_factory=lambda: _frozen({}))
+    step_multiple: int = 1
+
+
+@dataclass(frozen=True)
+class ConnectionSpec:
+    """``[[connections]]``: ``target = gain * source + offset`` (``component.variable`` names)."""
+
+    source: str
+    target: str
+    gain: float = 1.0
+    offset: float = 0.0
+
+
+#: kind -> (required fields, optional fields with defaults); values in SI units
+STIMULUS_FIELDS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
+    "constant": (("value",), {}),
+    "step": (("time", "final"), {"initial": 0.0}),
+    "ramp": (("start_time", "stop_time", "final"), {"initial": 0.0}),
+    "sine": (("amplitude", "frequency_hz"), {"phase": 0.0, "offset": 0.0}),
+    "table": (("times", "values"), {"interpolation": "linear"}),
+    "noise": (("std", "cutoff_hz"), {"seed": 0, "mean": 0.0}),
+}
+#: fields that may be lists (one value per index) when the target has no index
+_EXPANDABLE = {
+    "constant": ("value",),
+    "step": ("time", "final", "initial"),
+    "ramp": ("start_time", "stop_time", "final", "initial"),
+    "sine": ("amplitude", "frequency_hz", "phase", "offset"),
+    "table": (),
+    "noise": ("std", "cutoff_hz", "seed", "mean"),
+}
+
+
+@dataclass(frozen=True)
+class StimulusSpec:
+    """``[[stimuli]]``: a signal on an input (``noise``: added to the input's connection)."""
+
+    target: str
+    kind: str
+    fields: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """``[experiment]``: times in s; ``algorithm`` "gauss-seidel" or "jacobi"."""
+
+    stop: float
+    step: float
+    start: float = 0.0
+    algorithm: str = "gauss-seidel"
+
+
+@dataclass(frozen=True)
+class RecordSpec:
+    """``[record]``: ``variables`` = ``"all outputs"`` or ``component.variable`` names; every k-th step."""
+
+    variables: str | tuple[str, ...] = "all outputs"
+    every: int = 1
+
+
+@dataclass(frozen=True)
+class VariantSpec:
+    """``[[variants]]``: a label and overrides ``component.variable -> value`` (arrays expanded)."""
+
+    label: str
+    overrides: Mapping[str, Value] = field(default_factory=lambda: _frozen({}))
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class MetricsSpec:
+    """``[metrics]``: which joints, set points (rad), disturbance instant (s), signal names."""
+
+    joints: tuple[int, ...] | None = None
+    reference: tuple[float, ...] | float | None = None
+    disturbance_time: float | None = None
+    signal: str = "plant.q"
+    torque: str = "controller.tau"
+    tolerance: float = 0.02
+
+
+@dataclass(frozen=True)
+class FiguresSpec:
+    """``[figures]``: which PNGs to write into the output directory."""
+
+    responses: bool = True
+    torques: bool = True
+    dpi: int = 120
+    title: str | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed and checked scenario file (see ``docs/scenario-format.md``)."""
+
+    path: Path
+    info: ScenarioInfo
+    components: Mapping[str, ComponentSpec]
+    connections: tuple[ConnectionSpec, ...]
+    stimuli: tuple[StimulusSpec, ...]
+    experiment: ExperimentSpec
+    record: RecordSpec
+    variants: tuple[VariantSpec, ...]
+    metrics: MetricsSpec
+    figures: FiguresSpec
+
+    @property
+    def name(self) -> str:
+        return self.info.name
+
+
+# ---------------------------------------------------------------------------------------
+# low-level checking helpers
+
+_SECTIONS = ("scenario", "components", "connections", "stimuli", "experiment", "record", "variants", "sweep",
+             "metrics", "figures")
+_VARNAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*(\[[1-9][0-9]*\])?$")
+_INDEXED = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9][0-9]*)\]$")
+
+
+def _type_name(v) -> str:
+    if isinstance(v, bool):
+        return "boolean"
+    if isinstance(v, int):
+        return "integer"
+    if isinstance(v, float):
+        return "float"
+    if isinstance(v, str):
+        return "string"
+    if isinstance(v, list):
+        return "array"
+    if isinstance(v, dict):
+        return "table"
+    return type(v).__name__
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _suggest(word: str, candidates) -> str:
+    close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+class _Checker:
+    """Collects problems of one file."""
+
+    def __init__(self, file: str):
+        self.file = file
+        self.problems: list[Problem] = []
+
+    def add(self, key: str, message: str) -> None:
+        p = Problem(self.file, key, message)
+        if p not in self.problems:  # an array value expands to several names with the same problem
+            self.problems.append(p)
+
+    def unknown_keys(self, table: Mapping, allowed, path: str, what: str = "key") -> None:
+        for k in table:
+            if k not in allowed:
+                self.add(f"{path}.{k}" if path else k, f"unknown {what}{_suggest(k, allowed)}")
+
+    def get(self, table: Mapping, key: str, path: str, kind: str, required: bool = False, default=None):
+        """Value of ``table[key]`` checked against ``kind``; default (or None after a problem)."""
+        full = f"{path}.{key}" if path else key
+        if key not in table:
+            if required:
+                self.add(full, f"missing required {kind} value")
+            return default
+        v = table[key]
+        ok = {
+            "string": isinstance(v, str),
+            "boolean": isinstance(v, bool),
+            "integer": _is_int(v),
+            "number": _is_number(v),
+            "table": isinstance(v, dict),
+            "array": isinstance(v, list),
+        }[kind]
+        if not ok:
+            self.add(full, f"expected a {kind}, got {_type_name(v)} {v!r}")
+            return default
+        return float(v) if kind == "number" else v
+
+    def name_ref(self, value: str, path: str, components: Mapping | None) -> tuple[str, str] | None:
+        """Split ``component.variable`` and check the component exists."""
+        if "." not in value:
+            self.add(path, f"expected 'component.variable', got {value!r}")
+            return None
+        comp, var = value.split(".", 1)
+        if not _VARNAME.match(var):
+            self.add(path, f"invalid variable name {var!r} in {value!r}")
+            return None
+        if components is not None and comp not in components:
+            self.add(path, f"unknown component {comp!r} in {value!r}{_suggest(comp, components)}")
+            return None
+        return comp, var
+
+
+def _expand_value(name: str, value, path: str, ck: _Checker) -> dict[str, Value] | None:
+    """``name = [a, b]`` -> ``{name[1]: a, name[2]: b}``; scalars unchanged; checks element types."""
+    if isinstance(value, list):
+        if _INDEXED.match(name):
+            ck.add(path, f"array value for the indexed name {name!r}")
+            return None
+        if not value:
+            ck.add(path, "empty array")
+            return None
+        out = {}
+        for k, v in enumerate(value, start=1):
+            if not (_is_number(v) or isinstance(v, bool)):
+                ck.add(f"{path}[{k}]", f"expected a number or boolean, got {_type_name(v)} {v!r}")
+                return None
+            out[f"{name}[{k}]"] = v
+        return out
+    if isinstance(value, (bool, int, float, str)):
+        return {name: value}
+    ck.add(path, f"expected a number, boolean, string or array, got {_type_name(value)}")
+    return None
+
+
+# ---------------------------------------------------------------------------------------
+# sections
+
+
+def _parse_info(doc, ck: _Checker, default_name: str) -> ScenarioInfo:
+    t = ck.get(doc, "scenario", "", "table", default={}) or {}
+    ck.unknown_keys(t, ("name", "description", "connect_by_name"), "scenario")
+    return ScenarioInfo(
+        name=ck.get(t, "name", "scenario", "string", default=default_name),
+        description=ck.get(t, "description", "scenario", "string", default=""),
+        connect_by_name=ck.get(t, "connect_by_name", "scenario", "boolean", default=True),
+    )
+
+
+def _parse_components(doc, ck: _Checker, base: Path) -> dict[str, ComponentSpec]:
+    comps = ck.get(doc, "components", "", "table", required=True, default={}) or {}
+    if not comps and "components" in doc:
+        ck.add("components", "no components defined")
+    out = {}
+    for name, t in comps.items():
+        path = f"components.{name}"
+        if not isinstance(t, dict):
+            ck.add(path, f"expected a table, got {_type_name(t)}")
+            continue
+        if not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", name):
+            ck.add(path, "component names are identifiers (letters, digits, _)")
+        ck.unknown_keys(t, ("fmu", "parameters", "start", "step_multiple"), path)
+        fmu = ck.get(t, "fmu", path, "string", required=True)
+        values = {}
+        for section in ("parameters", "start"):
+            tab = ck.get(t, section, path, "table", default={}) or {}
+            vals: dict[str, Value] = {}
+            for k, v in tab.items():
+                kp = f"{path}.{section}.{k}"
+                if not _VARNAME.match(k):
+                    ck.add(kp, f"invalid variable name {k!r}")
+                    continue
+                expanded = _expand_value(k, v, kp, ck)
+                if expanded:
+                    vals.update(expanded)
+            values[section] = vals
+        step_multiple = ck.get(t, "step_multiple", path, "integer", default=1)
+        if step_multiple is not None and step_multiple < 1:
+            ck.add(f"{path}.step_multiple", f"must be >= 1, got {step_multiple}")
+        out[name] = ComponentSpec(
+            name=name,
+            fmu=(base / fmu).resolve() if fmu else base,
+            parameters=_frozen(values["parameters"]),
+            start=_frozen(values["start"]),
+            step_multiple=step_multiple or 1,
+        )
+    return out
+
+
+def _array_of_tables(doc, key: str, ck: _Checker) -> list[tuple[str, dict]]:
+    v = doc.get(key, [])
+    if isinstance(v, dict):
+        ck.add(key, f"expected an array of tables ([[{key}]]), got a table ([{key}])")
+        return []
+    if not isinstance(v, list) or not all(isinstance(e, dict) for e in v):
+        ck.add(key, f"expected an array of tables ([[{key}]]), got {_type_name(v)}")
+        return []
+    return [(f"{key}[{k}]", e) for k, e in enumerate(v, start=1)]
+
+
+def _parse_connections(doc, ck: _Checker, comps) -> list[ConnectionSpec]:
+    out = []
+    for path, t in _array_of_tables(doc, "connections", ck):
+        ck.unknown_keys(t, ("from", "to", "gain", "offset"), path)
+        src = ck.get(t, "from", path, "string", required=True)
+        dst = ck.get(t, "to", path, "string", required=True)
+        gain = ck.get(t, "gain", path, "number", default=1.0)
+        offset = ck.get(t, "offset", path, "number", default=0.0)
+        ok = True
+        for val, key in ((src, "from"), (dst, "to")):
+            if val is not None and ck.name_ref(val, f"{path}.{key}", comps) is None:
+                ok = False
+        if src and dst and ok:
+            out.append(ConnectionSpec(src, dst, gain, offset))
+    return out
+
+
+def _parse_stimuli(doc, ck: _Checker, comps) -> list[StimulusSpec]:
+    out = []
+    for path, t in _array_of_tables(doc, "stimuli", ck):
+        kind = ck.get(t, "kind", path, "string", required=True)
+        target = ck.get(t, "target", path, "string", required=True)
+        if kind is not None and kind not in STIMULUS_FIELDS:
+            ck.add(f"{path}.kind", f"unknown stimulus kind {kind!r}; expected one of "
+                   f"{', '.join(STIMULUS_FIELDS)}{_suggest(kind, STIMULUS_FIELDS)}")
+            kind = None
+        ref = ck.name_ref(target, f"{path}.target", comps) if target else None
+        if kind is None:
+            continue
+        required, optional = STIMULUS_FIELDS[kind]
+        ck.unknown_keys(t, ("kind", "target", *required, *optional), path, what=f"field of a {kind} stimulus")
+        fields_: dict[str, Any] = dict(optional)
+        bad = False
+        lists: dict[str, int] = {}
+        for f in (*required, *optional):
+            if f not in t:
+                if f in required:
+                    ck.add(f"{path}.{f}", f"missing required field of a {kind} stimulus")
+                    bad = True
+                continue
+            v = t[f]
+            fp = f"{path}.{f}"
+            if f == "interpolation":
+                if v not in ("linear", "hold"):
+                    ck.add(fp, f"expected 'linear' or 'hold', got {v!r}")
+                    bad = True
+                fields_[f] = v
+                continue
+            if kind == "table":
+                if not isinstance(v, list) or not v or not all(_is_number(e) for e in v):
+                    ck.add(fp, f"expected a non-empty array of numbers, got {v!r}")
+                    bad = True
+                    continue
+                fields_[f] = tuple(float(e) for e in v)
+                continue
+            want_int = f == "seed"
+            elem_ok = _is_int if want_int else _is_number
+            if isinstance(v, list) and f in _EXPANDABLE[kind]:
+                if not v or not all(elem_ok(e) for e in v):
+                    ck.add(fp, f"expected {'integers' if want_int else 'numbers'}, got {v!r}")
+                    bad = True
+                    continue
+                lists[f] = len(v)
+                fields_[f] = tuple(v)
+            elif elem_ok(v):
+                fields_[f] = v if want_int else float(v)
+            else:
+                ck.add(fp, f"expected {'an integer' if want_int else 'a number'}, got {_type_name(v)} {v!r}")
+                bad = True
+        if kind == "table" and not bad:
+            ts, vs = fields_["times"], fields_["values"]
+            if len(ts) != len(vs):
+                ck.add(f"{path}.values", f"{len(vs)} values for {len(ts)} times")
+                bad = True
+            elif any(b <= a for a, b in zip(ts, ts[1:])):
+                ck.add(f"{path}.times", "times must be strictly increasing")
+                bad = True
+        for f in ("std", "cutoff_hz", "frequency_hz"):
+            vals = fields_.get(f)
+            if vals is not None and any(x <= 0 for x in (vals if isinstance(vals, tuple) else (vals,))):
+                if not (f == "std" and all(x >= 0 for x in (vals if isinstance(vals, tuple) else (vals,)))):
+                    ck.add(f"{path}.{f}", f"must be > 0, got {vals!r}")
+                    bad = True
+        if kind == "ramp" and not bad and not lists and fields_["stop_time"] <= fields_["start_time"]:
+            ck.add(f"{path}.stop_time", f"must be > start_time = {fields_['start_time']!r}")
+            bad = True
+        if bad or ref is None:
+            continue
+        if lists:
+            if _INDEXED.match(target):
+                ck.add(path, f"array field(s) {sorted(lists)} need a target without index, got {target!r}")
+                continue
+            sizes = set(lists.values())
+            if len(sizes) > 1:
+                ck.add(path, f"array fields have different lengths: {lists}")
+                continue
+            (n,) = sizes
+            for i in range(n):
+                fi = {f: (v[i] if isinstance(v, tuple) and f in lists else v) for f, v in fields_.items()}
+                if kind == "noise" and "seed" not in lists:
+                    fi["seed"] = int(fields_["seed"]) + i
+                out.append(StimulusSpec(f"{target}[{i + 1}]", kind, _frozen(fi)))
+        else:
+            out.append(StimulusSpec(target, kind, _frozen(fields_)))
+    return out
+
+
+def _parse_experiment(doc, ck: _Checker) -> ExperimentSpec:
+    t = ck.get(doc, "experiment", "", "table", required=True, default={}) or {}
+    p = "experiment"
+    ck.unknown_keys(t, ("start", "stop", "step", "algorithm"), p)
+    start = ck.get(t, "start", p, "number", default=0.0)
+    stop = ck.get(t, "stop", p, "number", required="experiment" in doc)
+    step = ck.get(t, "step", p, "number", required="experiment" in doc)
+    algorithm = ck.get(t, "algorithm", p, "string", default="gauss-seidel")
+    if algorithm not in ("gauss-seidel", "jacobi"):
+        ck.add(f"{p}.algorithm", f"expected 'gauss-seidel' or 'jacobi', got {algorithm!r}"
+               f"{_suggest(str(algorithm), ('gauss-seidel', 'jacobi'))}")
+        algorithm = "gauss-seidel"
+    if step is not None and step <= 0:
+        ck.add(f"{p}.step", f"must be > 0, got {step!r}")
+    if stop is not None and start is not None and stop <= start:
+        ck.add(f"{p}.stop", f"must be > start = {start!r}, got {stop!r}")
+    if stop is not None and step is not None and step > 0 and stop > start:
+        k = (stop - start) / step
+        if abs(k - round(k)) > 1e-9 * max(1.0, k):
+            ck.add(f"{p}.step", f"step {step!r} s does not divide the interval [{start!r}, {stop!r}] s")
+    return ExperimentSpec(stop=stop or 1.0, step=step or 1.0, start=start or 0.0, algorithm=algorithm)
+
+
+def _parse_record(doc, ck: _Checker, comps) -> RecordSpec:
+    t = ck.get(doc, "record", "", "table", default={}) or {}
+    p = "record"
+    ck.unknown_keys(t, ("variables", "every"), p)
+    every = ck.get(t, "every", p, "integer", default=1)
+    if every is not None and every < 1:
+        ck.add(f"{p}.every", f"must be >= 1, got {every}")
+        every = 1
+    v = t.get("variables", "all outputs")
+    if isinstance(v, str):
+        if v != "all outputs":
+            ck.add(f"{p}.variables", f"expected \"all outputs\" or an array of 'component.variable', got {v!r}")
+            v = "all outputs"
+        return RecordSpec(v, every)
+    if not isinstance(v, list) or not all(isinstance(e, str) for e in v):
+        ck.add(f"{p}.variables", f"expected \"all outputs\" or an array of strings, got {v!r}")
+        return RecordSpec("all outputs", every)
+    for k, name in enumerate(v, start=1):
+        ck.name_ref(name, f"{p}.variables[{k}]", comps)
+    return RecordSpec(tuple(v), every)
+
+
+def _overrides(t: Mapping, path: str, ck: _Checker, comps, skip=("label", "description")) -> dict[str, Value]:
+    out: dict[str, Value] = {}
+    for k, v in t.items():
+        if k in skip:
+            continue
+        if isinstance(v, dict):  # unquoted dotted key: plant.mass_factor = ... -> {"plant": {...}}
+            if k not in comps:
+                ck.add(f"{path}.{k}", f"unknown component {k!r}{_suggest(k, comps)}")
+                continue
+            items = [(f"{k}.{var}", val) for var, val in v.items()]
+        else:
+            items = [(k, v)]
+        for name, val in items:
+            kp = f"{path}.{name}"
+            ref = ck.name_ref(name, kp, comps)
+            if ref is None:
+                continue
+            if isinstance(val, dict):
+                ck.add(kp, "expected a value, got a table")
+                continue
+            expanded = _expand_value(name, val, kp, ck)
+            if expanded:
+                out.update(expanded)
+    return out
+
+
+def _parse_variants(doc, ck: _Checker, comps) -> list[VariantSpec]:
+    out = []
+    if "variants" in doc and "sweep" in doc:
+        ck.add("sweep", "use either [[variants]] or [sweep], not both")
+    for path, t in _array_of_tables(doc, "variants", ck):
+        label = ck.get(t, "label", path, "string", required=True)
+        desc = ck.get(t, "description", path, "string", default="")
+        ov = _overrides(t, path, ck, comps)
+        if label is not None:
+            out.append(VariantSpec(label, _frozen(ov), desc or ""))
+    if "sweep" in doc:
+        t = ck.get(doc, "sweep", "", "table", default={}) or {}
+        ck.unknown_keys(t, ("parameter", "values", "labels"), "sweep")
+        param = ck.get(t, "parameter", "sweep", "string", required=True)
+        values = ck.get(t, "values", "sweep", "array", required=True) or []
+        labels = ck.get(t, "labels", "sweep", "array", default=None)
+        if labels is not None and (len(labels) != len(values) or not all(isinstance(s, str) for s in labels)):
+            ck.add("sweep.labels", f"expected {len(values)} strings (one per value), got {labels!r}")
+            labels = None
+        if param and ck.name_ref(param, "sweep.parameter", comps) is not None:
+            for k, v in enumerate(values, start=1):
+                expanded = _expand_value(param, v, f"sweep.values[{k}]", ck)
+                if expanded:
+                    label = labels[k - 1] if labels else f"{param}={v}"
+                    out.append(VariantSpec(label, _frozen(expanded)))
+    seen: dict[str, int] = {}
+    for k, v in enumerate(out, start=1):
+        if v.label in seen:
+            ck.add(f"variants[{k}].label", f"duplicate label {v.label!r} (also variants[{seen[v.label]}])")
+        seen.setdefault(v.label, k)
+    if not out and "variants" not in doc and "sweep" not in doc:
+        out.append(VariantSpec("nominal"))
+    return out
+
+
+def _deduce_reference(stimuli: Sequence[StimulusSpec], signal_input: str = "q_ref") -> dict[int, float]:
+    ref = {}
+    for s in stimuli:
+        comp, var = s.target.split(".", 1)
+        m = _INDEXED.match(var)
+        if m and m.group("base") == signal_input:
+            if s.kind == "constant":
+                ref[int(m.group("index"))] = float(s.fields["value"])
+            elif s.kind in ("step", "ramp"):
+                ref[int(m.group("index"))] = float(s.fields["final"])
+    return ref
+
+
+def _parse_metrics(doc, ck: _Checker, stimuli) -> MetricsSpec:
+    t = ck.get(doc, "metrics", "", "table", default={}) or {}
+    p = "metrics"
+    ck.unknown_keys(t, ("joints", "reference", "disturbance_time", "signal", "torque", "tolerance"), p)
+    joints = ck.get(t, "joints", p, "array", default=None)
+    if joints is not None:
+        if not joints or not all(_is_int(j) and j >= 1 for j in joints):
+            ck.add(f"{p}.joints", f"expected an array of joint indices >= 1, got {joints!r}")
+            joints = None
+        else:
+            joints = tuple(joints)
+    reference = t.get("reference")
+    if reference is not None:
+        if _is_number(reference):
+            reference = float(reference)
+        elif isinstance(reference, list) and reference and all(_is_number(e) for e in reference):
+            reference = tuple(float(e) for e in reference)
+            if joints is not None and len(reference) != len(joints):
+                ck.add(f"{p}.reference", f"{len(reference)} values for {len(joints)} joints {list(joints)}")
+        else:
+            ck.add(f"{p}.reference", f"expected a number or an array of numbers, got {reference!r}")
+            reference = None
+    else:
+        deduced = _deduce_reference(stimuli)
+        if deduced:
+            want = joints or tuple(sorted(deduced))
+            missing = [j for j in want if j not in deduced]
+            if missing:
+                ck.add(f"{p}.reference", f"missing, and no q_ref stimulus for joint(s) {missing}")
+            else:
+                reference = tuple(deduced[j] for j in want)
+                joints = tuple(want)
+    dist = ck.get(t, "disturbance_time", p, "number", default=None)
+    tol = ck.get(t, "tolerance", p, "number", default=0.02)
+    if tol is not None and not 0 < tol < 1:
+        ck.add(f"{p}.tolerance", f"must be in (0, 1), got {tol!r}")
+        tol = 0.02
+    return MetricsSpec(
+        joints=joints,
+        reference=reference,
+        disturbance_time=dist,
+        signal=ck.get(t, "signal", p, "string", default="plant.q"),
+        torque=ck.get(t, "torque", p, "string", default="controller.tau"),
+        tolerance=tol,
+    )
+
+
+def _parse_figures(doc, ck: _Checker) -> FiguresSpec:
+    t = ck.get(doc, "figures", "", "table", default={}) or {}
+    p = "figures"
+    ck.unknown_keys(t, ("responses", "torques", "dpi", "title"), p)
+    dpi = ck.get(t, "dpi", p, "integer", default=120)
+    if dpi is not None and not 20 <= dpi <= 1200:
+        ck.add(f"{p}.dpi", f"expected 20..1200, got {dpi}")
+        dpi = 120
+    return FiguresSpec(
+        responses=ck.get(t, "responses", p, "boolean", default=True),
+        torques=ck.get(t, "torques", p, "boolean", default=True),
+        dpi=dpi,
+        title=ck.get(t, "title", p, "string", default=None),
+    )
+
+
+def parse_scenario(text: str, path="<string>", check_fmus: bool = True) -> Scenario:
+    """Parse and check scenario TOML ``text``; FMU paths are relative to ``path``'s directory.
+
+    Parameters
+    ----------
+    text : str
+        TOML source.
+    path : str or Path
+        File the text came from (names problems, anchors relative FMU paths).
+    check_fmus : bool
+        Check variable names against each FMU's modelDescription when the FMU file exists.
+
+    Raises
+    ------
+    ScenarioError
+        With every problem found (key path and message each).
+    """
+    path = Path(path)
+    file = str(path)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError([Problem(file, "", f"invalid TOML: {exc}")]) from None
+    ck = _Checker(file)
+    ck.unknown_keys(doc, _SECTIONS, "", what="section")
+    base = path.parent if path.name != "<string>" else Path.cwd()
+    info = _parse_info(doc, ck, path.stem)
+    comps = _parse_components(doc, ck, base)
+    connections = _parse_connections(doc, ck, comps)
+    stimuli = _parse_stimuli(doc, ck, comps)
+    experiment = _parse_experiment(doc, ck)
+    record = _parse_record(doc, ck, comps)
+    variants = _parse_variants(doc, ck, comps)
+    metrics = _parse_metrics(doc, ck, stimuli)
+    figures = _parse_figures(doc, ck)
+    if metrics.disturbance_time is not None and not experiment.start < metrics.disturbance_time < experiment.stop:
+        ck.add("metrics.disturbance_time",
+               f"{metrics.disturbance_time!r} s outside the experiment ({experiment.start!r}, {experiment.stop!r}) s")
+    scenario = Scenario(
+        path=path,
+        info=info,
+        components=_frozen(comps),
+        connections=tuple(connections),
+        stimuli=tuple(stimuli),
+        experiment=experiment,
+        record=record,
+        variants=tuple(variants),
+        metrics=metrics,
+        figures=figures,
+    )
+    if check_fmus and not ck.problems:
+        descriptions = {}
+        for name, c in comps.items():
+            if c.fmu.is_file():
+                descriptions[name] = _read_description(c, ck)
+        if descriptions and not ck.problems:
+            _resolve(scenario, descriptions, ck)
+    if ck.problems:
+        raise ScenarioError(ck.problems)
+    return scenario
+
+
+def load_scenario(path, check_fmus: bool = True) -> Scenario:
+    """Read and check the scenario file at ``path`` (see `parse_scenario`)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError([Problem(str(path), "", "scenario file not found")]) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError([Problem(str(path), "", f"not UTF-8 text: {exc}")]) from None
+    return parse_scenario(text, path, check_fmus=check_fmus)
+
+
+# ---------------------------------------------------------------------------------------
+# resolution against the FMUs' model descriptions
+
+
+@dataclass(frozen=True)
+class VariableInfo:
+    """What the scenario needs to know of one FMU variable."""
+
+    name: str
+    causality: str
+    variability: str
+    type: str
+
+
+@dataclass(frozen=True)
+class ResolvedScenario:
+    """A scenario with every name expanded and checked against the FMUs.
+
+    ``parameters[variant_label][component]`` are the values to set before initialization
+    (the component's parameters and start values, then the variant's overrides);
+    ``connections`` explicit + by name; ``stimuli`` with indexed targets; ``record`` the
+    ``component.variable`` names to record.
+    """
+
+    scenario: Scenario
+    variables: Mapping[str, Mapping[str, VariableInfo]]
+    parameters: Mapping[str, Mapping[str, Mapping[str, Value]]]
+    connections: tuple[ConnectionSpec, ...]
+    stimuli: tuple[StimulusSpec, ...]
+    record: tuple[str, ...]
+
+
+def _read_description(comp: ComponentSpec, ck: _Checker) -> dict[str, VariableInfo]:
+    try:
+        from fmpy import read_model_description
+
+        md = read_model_description(str(comp.fmu))
+    except Exception as exc:  # fmpy raises assorted errors for corrupt files
+        ck.add(f"components.{comp.name}.fmu", f"cannot read the modelDescription of {comp.fmu}: {exc}")
+        return {}
+    return {
+        v.name: VariableInfo(v.name, v.causality or "local", v.variability or "continuous", v.type)
+        for v in md.modelVariables
+    }
+
+
+def _indices(base: str, variables: Mapping[str, VariableInfo]) -> list[str]:
+    """``base[1..n]`` names present in ``variables`` in index order."""
+    found = []
+    for name in variables:
+        m = _INDEXED.match(name)
+        if m and m.group("base") == base:
+            found.append((int(m.group("index")), name))
+    return [n for _, n in sorted(found)]
+
+
+def _expand_name(var: str, variables: Mapping[str, VariableInfo]) -> list[str] | None:
+    """``var`` itself, or ``var[1..n]`` when only the indexed form exists; None if unknown."""
+    if var in variables:
+        return [var]
+    return _indices(var, variables) or None
+
+
+def _unknown(comp: str, var: str, variables: Mapping[str, VariableInfo], fmu: Path, allowed=None) -> str:
+    pool = [n for n, v in variables.items() if allowed is None or v.causality in allowed]
+    bases = {(_INDEXED.match(n).group("base") if _INDEXED.match(n) else n) for n in pool}
+    m = _INDEXED.match(var)
+    if m and m.group("base") in bases:
+        n = len(_indices(m.group("base"), variables))
+        return f"{var}: index out of range, {fmu.name} has {m.group('base')}[1..{n}]"
+    word = m.group("base") if m else var
+    return f"{fmu.name} has no variable {word!r}{_suggest(word, sorted(bases))}"
+
+
+_SETTABLE = ("parameter", "input")
+
+
+def _check_value(name: str, value, info: VariableInfo, path: str, ck: _Checker) -> None:
+    ok = {
+        "Real": _is_number(value),
+        "Integer": _is_int(value),
+        "Enumeration": _is_int(value),
+        "Boolean": isinstance(value, bool),
+        "String": isinstance(value, str),
+    }.get(info.type, True)
+    if not ok:
+        ck.add(path, f"{name} is {info.type}, got {_type_name(value)} {value!r}")
+    if info.causality not in _SETTABLE or info.variability == "constant":
+        ck.add(path, f"{name} cannot be set: causality {info.causality}, variability {info.variability}")
+
+
+def _resolve_values(comp: ComponentSpec, values: Mapping[str, Value], prefix: str, variables, ck: _Checker,
+                    parameter_only: bool) -> dict[str, Value]:
+    out: dict[str, Value] = {}
+    for name, value in values.items():
+        # problems name the TOML key: the array's base name for expanded array values
+        m = _INDEXED.match(name)
+        key = f"{prefix}.{m.group('base') if m else name}"
+        names = _expand_name(name, variables)
+        if names is None:
+            allowed = ("parameter",) if parameter_only else _SETTABLE
+            ck.add(key, _unknown(comp.name, name, variables, comp.fmu, allowed))
+            continue
+        for n in names:
+            info = variables[n]
+            if parameter_only and info.causality != "parameter":
+                ck.add(key, f"{n} is not a parameter of {comp.fmu.name} (causality {info.causality}); "
+                       "set it under start")
+                continue
+            _check_value(n, value, info, key, ck)
+            out[n] = value
+    return out
+
+
+def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, VariableInfo]], ck: _Checker
+             ) -> ResolvedScenario:
+    comps = scenario.components
+    known = {n: d for n, d in descriptions.items()}
+
+    def lookup(ref: str, path: str, causalities) -> list[str] | None:
+        comp, var = ref.split(".", 1)
+        if comp not in known:
+            return [ref]  # FMU not available: checked at run time
+        names = _expand_name(var, known[comp])
+        if names is None:
+            ck.add(path, _unknown(comp, var, known[comp], comps[comp].fmu, causalities))
+            return None
+        bad = [n for n in names if known[comp][n].causality not in causalities]
+        if bad:
+            ck.add(path, f"{comp}.{bad[0]} has causality {known[comp][bad[0]].causality}; expected "
+                   f"{' or '.join(causalities)}")
+            return None
+        return [f"{comp}.{n}" for n in names]
+
+    # values per component, then per variant
+    base_values: dict[str, dict[str, Value]] = {}
+    for name, c in comps.items():
+        vals: dict[str, Value] = {}
+        if name in known:
+            vals.update(_resolve_values(c, c.parameters, f"components.{name}.parameters", known[name], ck, True))
+            vals.update(_resolve_values(c, c.start, f"components.{name}.start", known[name], ck, False))
+        else:
+            vals.update(c.parameters)
+            vals.update(c.start)
+        base_values[name] = vals
+    per_variant: dict[str, dict[str, Mapping[str, Value]]] = {}
+    for k, v in enumerate(scenario.variants, start=1):
+        vals = {n: dict(b) for n, b in base_values.items()}
+        for ref, value in v.overrides.items():
+            comp, var = ref.split(".", 1)
+            if comp in known:
+                vals[comp].update(_resolve_values(comps[comp], {var: value}, f"variants[{k}].{comp}", known[comp],
+                                                  ck, False))
+            else:
+                vals[comp][var] = value
+        per_variant[v.label] = {n: _frozen(d) for n, d in vals.items()}
+
+    # connections: explicit, then equal names
+    connections: list[ConnectionSpec] = []
+    targets: dict[str, str] = {}
+    for k, c in enumerate(scenario.connections, start=1):
+        src = lookup(c.source, f"connections[{k}].from", ("output",))
+        dst = lookup(c.target, f"connections[{k}].to", ("input",))
+        if src is None or dst is None:
+            continue
+        if len(src) != len(dst):
+            ck.add(f"connections[{k}]", f"{c.source} has {len(src)} elements, {c.target} has {len(dst)}")
+            continue
+        for s, d in zip(src, dst):
+            if d in targets:
+                ck.add(f"connections[{k}].to", f"{d} is already driven by {targets[d]}")
+                continue
+            targets[d] = s
+            connections.append(ConnectionSpec(s, d, c.gain, c.offset))
+    stim_targets = set()
+    stimuli: list[StimulusSpec] = []
+    for k, s in enumerate(scenario.stimuli, start=1):
+        names = lookup(s.target, f"stimuli[{k}].target", ("input",))
+        if names is None:
+            continue
+        for i, n in enumerate(names):
+            fields_ = s.fields
+            if s.kind == "noise" and len(names) > 1:  # independent channels for an expanded target
+                fields_ = _frozen({**s.fields, "seed": int(s.fields["seed"]) + i})
+            stimuli.append(StimulusSpec(n, s.kind, fields_))
+            if s.kind != "noise":
+                if n in targets:
+                    ck.add(f"stimuli[{k}].target", f"{n} is driven by the connection from {targets[n]}; "
+                           "only a noise stimulus can be added to a connection")
+                stim_targets.add(n)
+    if scenario.info.connect_by_name and len(known) == len(comps):
+        outputs: dict[str, list[str]] = {}
+        for cname, vars_ in known.items():
+            for vname, info in vars_.items():
+                if info.causality == "output":
+                    outputs.setdefault(vname, []).append(cname)
+        for cname, vars_ in known.items():
+            for vname, info in vars_.items():
+                ref = f"{cname}.{vname}"
+                if info.causality != "input" or ref in targets or ref in stim_targets:
+                    continue
+                sources = [o for o in outputs.get(vname, []) if o != cname]
+                if len(sources) == 1:
+                    targets[ref] = f"{sources[0]}.{vname}"
+                    connections.append(ConnectionSpec(f"{sources[0]}.{vname}", ref))
+                elif len(sources) > 1:
+                    ck.add("connections", f"input {ref} matches outputs of several components {sources}; "
+                           "connect it explicitly and set scenario.connect_by_name = false")
+    for k, s in enumerate(stimuli, start=1):
+        if s.kind == "noise" and s.target not in targets and len(known) == len(comps):
+            ck.add("stimuli", f"noise on {s.target}: the input has no connection to add the noise to")
+
+    # recorded variables
+    if scenario.record.variables == "all outputs":
+        record = tuple(f"{c}.{n}" for c, vars_ in known.items() for n, i in vars_.items() if i.causality == "output")
+    else:
+        rec: list[str] = []
+        for k, ref in enumerate(scenario.record.variables, start=1):
+            names = lookup(ref, f"record.variables[{k}]", ("output", "input", "parameter", "calculatedParameter",
+                                                           "local"))
+            rec.extend(names or [])
+        record = tuple(rec)
+    # metrics signals must be recorded
+    m = scenario.metrics
+    for what, prefix in (("signal", m.signal), ("torque", m.torque)):
+        comp, var = prefix.split(".", 1) if "." in prefix else ("", prefix)
+        if comp in known and not _indices(var, known[comp]):
+            ck.add(f"metrics.{what}", f"{comp} has no variables {var}[i] in {comps[comp].fmu.name}")
+    return ResolvedScenario(
+        scenario=scenario,
+        variables=_frozen({n: _frozen(d) for n, d in known.items()}),
+        parameters=_frozen(per_variant),
+        connections=tuple(connections),
+        stimuli=tuple(stimuli),
+        record=record,
+    )
+
+
+def resolve_scenario(scenario: Scenario) -> ResolvedScenario:
+    """Expand and check every name of ``scenario`` against its FMUs, which must all exist.
+
+    Raises
+    ------
+    ScenarioError
+        Missing or unreadable FMU files, unknown variables, wrong types, conflicting connections.
+    """
+    ck = _Checker(str(scenario.path))
+    descriptions = {}
+    for name, c in scenario.components.items():
+        if not c.fmu.is_file():
+            ck.add(f"components.{name}.fmu", f"FMU file not found: {c.fmu} (build it with `python build_fmus.py`)")
+        else:
+            descriptions[name] = _read_description(c, ck)
+    if ck.problems:
+        raise ScenarioError(ck.problems)
+    resolved = _resolve(scenario, descriptions, ck)
+    if ck.problems:
+        raise ScenarioError(ck.problems)
+    return resolved

@@ -297,10 +297,19 @@ def _select_chain(tree: _Tree, tip: str | None):
     leaves = [j for j in moving if j.name not in below]
     if len(leaves) > 1:
         tips = sorted(_default_tool(tree, j.child) for j in leaves)
+        paths = [[j.parent for j in _path_joints(tree, leaf.child)] for leaf in leaves]
+        fork = tree.root
+        for links in zip(*paths):
+            if len(set(links)) > 1:
+                break
+            fork = links[0]
+        hint = ""
+        if any(_moving(j) for j in _path_joints(tree, fork)):
+            hint = f" (or tip={fork!r}, where they fork, to lock all branches)"
         raise RobotDescriptionError(
             f"{where}: the moving joints branch ({', '.join(repr(j.name) for j in leaves)} "
             f"end different branches); choose the chain with tip= one of "
-            f"{', '.join(repr(t) for t in tips)}"
+            f"{', '.join(repr(t) for t in tips)}{hint}"
         )
     last = leaves[0]
     chain = [j for j in _path_joints(tree, last.child) if _moving(j)]

@@ -109,32 +109,36 @@ class ComponentSpec:
 
 @dataclass(frozen=True)
 class ConnectionSpec:
-    """``[[connections]]``: ``target = gain * source + offset`` (``component.variable`` names)."""
+    """``[[connections]]``: ``target = gain * source + offset`` (``component.variable`` names).
+
+    ``gain = None`` means 1 and asks the master to check that the two units are equal.
+    """
 
     source: str
     target: str
-    gain: float = 1.0
+    gain: float | None = None
     offset: float = 0.0
 
 
 #: kind -> (required fields, optional fields with defaults); values in SI units
 STIMULUS_FIELDS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
     "constant": (("value",), {}),
-    "step": (("time", "final"), {"initial": 0.0}),
-    "ramp": (("start_time", "stop_time", "final"), {"initial": 0.0}),
+    "step": (("time", "after"), {"before": 0.0}),
+    "ramp": (("slope",), {"start_time": 0.0, "stop_time": math.inf, "offset": 0.0}),
     "sine": (("amplitude", "frequency_hz"), {"phase": 0.0, "offset": 0.0}),
     "table": (("times", "values"), {"interpolation": "linear"}),
-    "noise": (("std", "cutoff_hz"), {"seed": 0, "mean": 0.0}),
+    "noise": (("std",), {"cutoff_hz": None, "seed": 0, "mean": 0.0, "filter": "first_order", "order": 2}),
 }
 #: fields that may be lists (one value per index) when the target has no index
 _EXPANDABLE = {
     "constant": ("value",),
-    "step": ("time", "final", "initial"),
-    "ramp": ("start_time", "stop_time", "final", "initial"),
+    "step": ("time", "after", "before"),
+    "ramp": ("slope", "start_time", "stop_time", "offset"),
     "sine": ("amplitude", "frequency_hz", "phase", "offset"),
     "table": (),
     "noise": ("std", "cutoff_hz", "seed", "mean"),
 }
+_CHOICES = {"interpolation": ("linear", "previous"), "filter": ("first_order", "butterworth", "none")}
 
 
 @dataclass(frozen=True)
@@ -144,6 +148,7 @@ class StimulusSpec:
     target: str
     kind: str
     fields: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
+    key: str = field(default="", compare=False)  # the [[stimuli]] entry it came from, e.g. "stimuli[2]"
 
 
 @dataclass(frozen=True)
@@ -399,7 +404,7 @@ def _parse_connections(doc, ck: _Checker, comps) -> list[ConnectionSpec]:
         ck.unknown_keys(t, ("from", "to", "gain", "offset"), path)
         src = ck.get(t, "from", path, "string", required=True)
         dst = ck.get(t, "to", path, "string", required=True)
-        gain = ck.get(t, "gain", path, "number", default=1.0)
+        gain = ck.get(t, "gain", path, "number", default=None)
         offset = ck.get(t, "offset", path, "number", default=0.0)
         ok = True
         for val, key in ((src, "from"), (dst, "to")):
@@ -435,9 +440,10 @@ def _parse_stimuli(doc, ck: _Checker, comps) -> list[StimulusSpec]:
                 continue
             v = t[f]
             fp = f"{path}.{f}"
-            if f == "interpolation":
-                if v not in ("linear", "hold"):
-                    ck.add(fp, f"expected 'linear' or 'hold', got {v!r}")
+            if f in _CHOICES:
+                if v not in _CHOICES[f]:
+                    ck.add(fp, f"expected one of {', '.join(repr(c) for c in _CHOICES[f])}, got {v!r}"
+                           f"{_suggest(str(v), _CHOICES[f])}")
                     bad = True
                 fields_[f] = v
                 continue
@@ -448,7 +454,7 @@ def _parse_stimuli(doc, ck: _Checker, comps) -> list[StimulusSpec]:
                     continue
                 fields_[f] = tuple(float(e) for e in v)
                 continue
-            want_int = f == "seed"
+            want_int = f in ("seed", "order")
             elem_ok = _is_int if want_int else _is_number
             if isinstance(v, list) and f in _EXPANDABLE[kind]:
                 if not v or not all(elem_ok(e) for e in v):
@@ -476,6 +482,9 @@ def _parse_stimuli(doc, ck: _Checker, comps) -> list[StimulusSpec]:
                 if not (f == "std" and all(x >= 0 for x in (vals if isinstance(vals, tuple) else (vals,)))):
                     ck.add(f"{path}.{f}", f"must be > 0, got {vals!r}")
                     bad = True
+        if kind == "noise" and fields_.get("order") is not None and fields_["order"] < 1:
+            ck.add(f"{path}.order", f"must be >= 1, got {fields_['order']}")
+            bad = True
         if kind == "ramp" and not bad and not lists and fields_["stop_time"] <= fields_["start_time"]:
             ck.add(f"{path}.stop_time", f"must be > start_time = {fields_['start_time']!r}")
             bad = True
@@ -494,9 +503,9 @@ def _parse_stimuli(doc, ck: _Checker, comps) -> list[StimulusSpec]:
                 fi = {f: (v[i] if isinstance(v, tuple) and f in lists else v) for f, v in fields_.items()}
                 if kind == "noise" and "seed" not in lists:
                     fi["seed"] = int(fields_["seed"]) + i
-                out.append(StimulusSpec(f"{target}[{i + 1}]", kind, _frozen(fi)))
+                out.append(StimulusSpec(f"{target}[{i + 1}]", kind, _frozen(fi), path))
         else:
-            out.append(StimulusSpec(target, kind, _frozen(fields_)))
+            out.append(StimulusSpec(target, kind, _frozen(fields_), path))
     return out
 
 
@@ -614,8 +623,8 @@ def _deduce_reference(stimuli: Sequence[StimulusSpec], signal_input: str = "q_re
         if m and m.group("base") == signal_input:
             if s.kind == "constant":
                 ref[int(m.group("index"))] = float(s.fields["value"])
-            elif s.kind in ("step", "ramp"):
-                ref[int(m.group("index"))] = float(s.fields["final"])
+            elif s.kind == "step":
+                ref[int(m.group("index"))] = float(s.fields["after"])
     return ref
 
 
@@ -932,18 +941,18 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
             connections.append(ConnectionSpec(s, d, c.gain, c.offset))
     stim_targets = set()
     stimuli: list[StimulusSpec] = []
-    for k, s in enumerate(scenario.stimuli, start=1):
-        names = lookup(s.target, f"stimuli[{k}].target", ("input",))
+    for s in scenario.stimuli:
+        names = lookup(s.target, f"{s.key}.target", ("input",))
         if names is None:
             continue
         for i, n in enumerate(names):
             fields_ = s.fields
             if s.kind == "noise" and len(names) > 1:  # independent channels for an expanded target
                 fields_ = _frozen({**s.fields, "seed": int(s.fields["seed"]) + i})
-            stimuli.append(StimulusSpec(n, s.kind, fields_))
+            stimuli.append(StimulusSpec(n, s.kind, fields_, s.key))
             if s.kind != "noise":
                 if n in targets:
-                    ck.add(f"stimuli[{k}].target", f"{n} is driven by the connection from {targets[n]}; "
+                    ck.add(f"{s.key}.target", f"{n} is driven by the connection from {targets[n]}; "
                            "only a noise stimulus can be added to a connection")
                 stim_targets.add(n)
     if scenario.info.connect_by_name and len(known) == len(comps):
@@ -964,9 +973,9 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
                 elif len(sources) > 1:
                     ck.add("connections", f"input {ref} matches outputs of several components {sources}; "
                            "connect it explicitly and set scenario.connect_by_name = false")
-    for k, s in enumerate(stimuli, start=1):
+    for s in stimuli:
         if s.kind == "noise" and s.target not in targets and len(known) == len(comps):
-            ck.add("stimuli", f"noise on {s.target}: the input has no connection to add the noise to")
+            ck.add(f"{s.key}.target", f"noise on {s.target}: the input has no connection to add the noise to")
 
     # recorded variables
     if scenario.record.variables == "all outputs":

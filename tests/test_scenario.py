@@ -1,0 +1,421 @@
+"""Scenario files: parsing, all-problems validation, names checked against a modelDescription."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from robopid.errors import RobopidError
+from robopid.scenario import ScenarioError, load_scenario, parse_scenario, resolve_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
+
+
+# --- a hand-written FMI 2.0 CS modelDescription in a zip (no binaries: enough for the parser) -----
+
+def _var(name, vr, causality, variability, start=None, initial=None, unit=None):
+    attrs = f'name="{name}" valueReference="{vr}" causality="{causality}" variability="{variability}"'
+    if initial:
+        attrs += f' initial="{initial}"'
+    real = "<Real" + (f' unit="{unit}"' if unit else "") + (f' start="{start}"' if start is not None else "") + "/>"
+    return f"    <ScalarVariable {attrs} description=\"{name}\">{real}</ScalarVariable>\n"
+
+
+def make_fmu(path: Path, model: str, variables: list[tuple]) -> Path:
+    """variables: (name, causality) with causality input/output/parameter/calculatedParameter."""
+    xml_vars, outputs = "", []
+    for k, (name, causality) in enumerate(variables, start=1):
+        if causality == "input":
+            xml_vars += _var(name, k, "input", "continuous", start=0.0)
+        elif causality == "output":
+            xml_vars += _var(name, k, "output", "continuous")
+            outputs.append(k)
+        elif causality == "parameter":
+            xml_vars += _var(name, k, "parameter", "fixed", start=1.0, initial="exact")
+        else:
+            xml_vars += _var(name, k, "calculatedParameter", "fixed", initial="calculated")
+    structure = "".join(f'      <Unknown index="{i}"/>\n' for i in outputs)
+    xml = f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="{model}" guid="{{00000000-0000-0000-0000-000000000001}}"
+    variableNamingConvention="structured" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="{model}" canHandleVariableCommunicationStepSize="true"/>
+  <ModelVariables>
+{xml_vars}  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+{structure}    </Outputs>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("modelDescription.xml", xml)
+    return path
+
+
+def plant_vars(n):
+    out = []
+    for base, c in (("tau", "input"), ("tau_dist", "input"), ("q", "output"), ("qd", "output"),
+                    ("qdd", "output"), ("mass_factor", "parameter"), ("q0", "parameter"), ("qd0", "parameter")):
+        out += [(f"{base}[{i}]", c) for i in range(1, n + 1)]
+    return out + [(f"ee[{i}]", "output") for i in (1, 2, 3)]
+
+
+def controller_vars(n):
+    out = [("lambda", "parameter")] + [(k, "calculatedParameter") for k in ("kp", "ki", "kd", "Tf")]
+    for base, c in (("q", "input"), ("qd", "input"), ("q_ref", "input"), ("tau", "output"), ("u", "output"),
+                    ("nominal_mass_factor", "parameter")):
+        out += [(f"{base}[{i}]", c) for i in range(1, n + 1)]
+    return out
+
+
+@pytest.fixture()
+def fmus(tmp_path):
+    """tmp/fmus/NeuroArm{3,6}{Plant,Controller}.fmu and an empty tmp/scenarios directory."""
+    for n in (3, 6):
+        make_fmu(tmp_path / "fmus" / f"NeuroArm{n}Plant.fmu", f"NeuroArm{n}Plant", plant_vars(n))
+        make_fmu(tmp_path / "fmus" / f"NeuroArm{n}Controller.fmu", f"NeuroArm{n}Controller", controller_vars(n))
+    (tmp_path / "scenarios").mkdir()
+    return tmp_path
+
+
+BASE = """
+[scenario]
+name = "t"
+[components.plant]
+fmu = "../fmus/NeuroArm3Plant.fmu"
+[components.plant.parameters]
+q0 = [0.0, 0.7853981633974483, 0.0]
+{plant_extra}
+[components.controller]
+fmu = "../fmus/NeuroArm3Controller.fmu"
+[components.controller.parameters]
+lambda = 0.5
+[[stimuli]]
+target = "controller.q_ref"
+kind = "constant"
+value = [1.0, 1.0, 1.0]
+[experiment]
+stop = 2.0
+step = 0.001
+{extra}
+"""
+
+
+def write(fmus, text, name="s.toml"):
+    path = fmus / "scenarios" / name
+    path.write_text(text)
+    return path
+
+
+def problems_of(exc_info):
+    return {p.key: p.message for p in exc_info.value.problems}
+
+
+# --- shipped scenarios --------------------------------------------------------------------------
+
+def test_shipped_scenarios_exist():
+    names = {p.stem for p in SHIPPED}
+    assert {"paper_fig5", "paper_fig6", "mass_decrease", "noise", "neuroarm6"} <= names
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_shipped_scenario_parses_and_resolves_against_contract_fmus(path, fmus):
+    load_scenario(path)  # as shipped (FMUs may be absent)
+    copy = fmus / "scenarios" / path.name
+    shutil.copy(path, copy)
+    scenario = load_scenario(copy)  # checked against FMUs with the ARCHITECTURE.md variable names
+    resolved = resolve_scenario(scenario)
+    n = 6 if path.stem == "neuroarm6" else 3
+    conns = {(c.source, c.target) for c in resolved.connections}
+    for i in range(1, n + 1):
+        assert (f"plant.q[{i}]", f"controller.q[{i}]") in conns
+        assert (f"plant.qd[{i}]", f"controller.qd[{i}]") in conns
+        assert (f"controller.tau[{i}]", f"plant.tau[{i}]") in conns
+    assert not any(t.endswith(("q_ref[1]", "tau_dist[1]")) for _, t in conns)
+    assert len(resolved.connections) == 3 * n
+    for label, values in resolved.parameters.items():
+        assert set(values) == {"plant", "controller"}
+    assert f"plant.q[{n}]" in resolved.record and f"controller.tau[{n}]" in resolved.record
+
+
+def test_paper_fig5_content():
+    s = load_scenario(ROOT / "scenarios" / "paper_fig5.toml")
+    assert [v.label for v in s.variants] == ["nominal", "+10%", "+20%", "+30%"]
+    assert s.components["controller"].parameters["lambda"] == 0.5
+    assert s.components["plant"].parameters["q0[2]"] == pytest.approx(math.pi / 4, abs=1e-16)
+    assert dict(s.variants[3].overrides) == {f"plant.mass_factor[{i}]": 1.3 for i in (1, 2, 3)}
+    assert s.experiment.stop == 20.0 and s.experiment.step == 0.001
+    dist = [x for x in s.stimuli if x.target == "plant.tau_dist[1]"]
+    assert len(dist) == 1 and dist[0].kind == "step" and dict(dist[0].fields)["time"] == 10.0
+    assert dict(dist[0].fields)["after"] == 1.0
+    assert s.metrics.disturbance_time == 10.0 and s.metrics.reference == (1.0, 1.0, 1.0)
+    s6 = load_scenario(ROOT / "scenarios" / "paper_fig6.toml")
+    assert s6.components["controller"].parameters["lambda"] == 0.1
+    assert s6.metrics.disturbance_time == 2.0
+
+
+def test_noise_scenario_channels_are_independent():
+    s = load_scenario(ROOT / "scenarios" / "noise.toml")
+    noise = [x for x in s.stimuli if x.kind == "noise"]
+    assert [x.target for x in noise] == [f"controller.q[{i}]" for i in (1, 2, 3)]
+    assert len({x.fields["seed"] for x in noise}) == 3
+    assert {v.overrides["controller.lambda"] for v in s.variants} == {0.5, 0.1}
+
+
+# --- problems ---------------------------------------------------------------------------------------
+
+def test_misspelt_parameter_suggests_the_fmu_name(fmus):
+    path = write(fmus, BASE.format(plant_extra="mass_factr = [1.0, 1.0, 1.0]", extra=""))
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(path)
+    probs = problems_of(exc)
+    assert list(probs) == ["components.plant.parameters.mass_factr"]
+    assert "did you mean 'mass_factor'" in probs["components.plant.parameters.mass_factr"]
+    assert str(path) in str(exc.value)
+    assert isinstance(exc.value, RobopidError)
+
+
+def test_misspelt_keys_without_fmus_get_suggestions(tmp_path):
+    text = BASE.format(plant_extra="", extra="algoritm = 'jacobi'\n[figure]\ndpi = 100\n")
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(text, tmp_path / "x.toml")
+    probs = problems_of(exc)
+    assert "did you mean 'algorithm'" in probs["experiment.algoritm"]
+    assert "did you mean 'figures'" in probs["figure"]
+
+
+def test_all_problems_reported_at_once(fmus):
+    text = """
+[scenario]
+nme = "x"
+[components.plant]
+fmu = "../fmus/NeuroArm3Plant.fmu"
+step_multiple = 0
+[components.plant.parameters]
+q0 = [0.0, 0.0, 0.0, 0.0]
+[components.controller]
+fmu = "../fmus/NeuroArm3Controller.fmu"
+[[connections]]
+from = "plnt.q[1]"
+to = "controller.q[1]"
+[[stimuli]]
+target = "controller.q_ref[1]"
+kind = "stepp"
+[[stimuli]]
+target = "plant.tau_dist[1]"
+kind = "step"
+time = 1.0
+[experiment]
+stop = 1.0
+step = 0.3
+algorithm = "gauss_seidel"
+[record]
+every = 0
+[[variants]]
+"plant.mass_factor" = 1.1
+"""
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(write(fmus, text))
+    probs = problems_of(exc)
+    expected = {
+        "scenario.nme": "did you mean 'name'",
+        "components.plant.step_multiple": "must be >= 1",
+        "connections[1].from": "unknown component 'plnt'",
+        "stimuli[1].kind": "did you mean 'step'",
+        "stimuli[2].after": "missing required field",
+        "experiment.step": "does not divide",
+        "experiment.algorithm": "did you mean 'gauss-seidel'",
+        "record.every": "must be >= 1",
+        "variants[1].label": "missing required",
+    }
+    for key, text_part in expected.items():
+        assert key in probs, f"{key} not reported; got {sorted(probs)}"
+        assert text_part in probs[key], (key, probs[key])
+    assert len(exc.value.problems) == len(expected)
+    # each problem is one line of the message, naming the file and the key path
+    message = str(exc.value)
+    assert f"{len(expected)} problem(s)" in message
+    for key in expected:
+        assert f"s.toml: {key}:" in message
+
+
+def test_fmu_checks_run_when_the_rest_is_valid(fmus):
+    extra = """
+[[stimuli]]
+target = "plant.tau_dst[1]"
+kind = "step"
+time = 1.0
+after = 1.0
+[[variants]]
+label = "a"
+"plant.mass_factor" = [1.1, 1.1, 1.1]
+[[variants]]
+label = "b"
+"plant.masfactor" = [1.2, 1.2, 1.2]
+[[variants]]
+label = "c"
+"controller.lambda" = "fast"
+"""
+    path = write(fmus, BASE.format(plant_extra="q0 = [0.0, 0.0, 0.0, 0.0]", extra=extra).replace(
+        "q0 = [0.0, 0.7853981633974483, 0.0]\n", ""))
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(path)
+    probs = problems_of(exc)
+    assert "index out of range" in probs["components.plant.parameters.q0"]
+    assert "q0[1..3]" in probs["components.plant.parameters.q0"]
+    assert "did you mean 'tau_dist'" in probs["stimuli[2].target"]
+    assert "did you mean 'mass_factor'" in probs["variants[2].plant.masfactor"]
+    assert "lambda is Real, got string 'fast'" in probs["variants[3].controller.lambda"]
+    assert len(probs) == 4
+
+
+def test_wrong_types(tmp_path):
+    text = """
+[scenario]
+name = 3
+connect_by_name = "yes"
+[components.plant]
+fmu = 12
+[components.plant.parameters]
+q0 = [0.0, "a"]
+[components.controller]
+fmu = "c.fmu"
+step_multiple = 1.5
+[experiment]
+start = "0"
+stop = 1.0
+step = 0.1
+[record]
+variables = "everything"
+[metrics]
+joints = [0, 1]
+reference = "one"
+disturbance_time = true
+[figures]
+responses = 1
+"""
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(text, tmp_path / "types.toml")
+    probs = problems_of(exc)
+    assert probs["scenario.name"] == "expected a string, got integer 3"
+    assert probs["scenario.connect_by_name"] == "expected a boolean, got string 'yes'"
+    assert probs["components.plant.fmu"] == "expected a string, got integer 12"
+    assert "expected a number or boolean, got string 'a'" in probs["components.plant.parameters.q0[2]"]
+    assert probs["components.controller.step_multiple"] == "expected a integer, got float 1.5" or \
+        "integer" in probs["components.controller.step_multiple"]
+    assert "expected a number" in probs["experiment.start"]
+    assert "all outputs" in probs["record.variables"]
+    assert "joint indices" in probs["metrics.joints"]
+    assert "number" in probs["metrics.reference"]
+    assert "expected a number, got boolean" in probs["metrics.disturbance_time"]
+    assert "expected a boolean, got integer" in probs["figures.responses"]
+
+
+def test_parameter_of_wrong_causality_and_connection_conflicts(fmus):
+    extra = """
+[[connections]]
+from = "plant.q[1]"
+to = "controller.q[1]"
+[[connections]]
+from = "plant.qd[1]"
+to = "controller.q[1]"
+[[connections]]
+from = "controller.q_ref[1]"
+to = "plant.tau[2]"
+[[stimuli]]
+target = "plant.tau[1]"
+kind = "sine"
+amplitude = 1.0
+frequency_hz = 2.0
+"""
+    path = write(fmus, BASE.format(plant_extra="tau = [0.0, 0.0, 0.0]", extra=extra))
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(path)
+    probs = problems_of(exc)
+    assert "set it under start" in probs["components.plant.parameters.tau"]
+    assert "already driven by plant.q[1]" in probs["connections[2].to"]
+    assert "expected output" in probs["connections[3].from"]
+
+
+def test_explicit_connections_gain_and_noise(fmus):
+    extra = """
+[[connections]]
+from = "plant.q"
+to = "controller.q"
+gain = -1.0
+offset = 0.5
+[[stimuli]]
+target = "controller.q"
+kind = "noise"
+std = 0.001
+cutoff_hz = 50.0
+seed = 7
+[[stimuli]]
+target = "plant.tau_dist"
+kind = "table"
+times = [0.0, 1.0]
+values = [0.0, 2.0]
+interpolation = "previous"
+"""
+    s = load_scenario(write(fmus, BASE.format(plant_extra="", extra=extra)))
+    r = resolve_scenario(s)
+    q = [c for c in r.connections if c.target.startswith("controller.q[")]
+    assert [(c.source, c.target, c.gain, c.offset) for c in q] == [
+        (f"plant.q[{i}]", f"controller.q[{i}]", -1.0, 0.5) for i in (1, 2, 3)]
+    assert all(c.gain is None for c in r.connections if c not in q)
+    noise = [x for x in r.stimuli if x.kind == "noise"]
+    assert [x.fields["seed"] for x in noise] == [7, 8, 9]
+    tables = [x for x in r.stimuli if x.kind == "table"]
+    assert [x.target for x in tables] == [f"plant.tau_dist[{i}]" for i in (1, 2, 3)]
+    assert r.parameters["nominal"]["plant"]["q0[2]"] == pytest.approx(math.pi / 4)
+
+
+def test_noise_without_connection_is_a_problem(fmus):
+    extra = """
+[[stimuli]]
+target = "plant.tau_dist[1]"
+kind = "noise"
+std = 0.1
+"""
+    with pytest.raises(ScenarioError, match=r"noise on plant\.tau_dist\[1\]: the input has no connection"):
+        load_scenario(write(fmus, BASE.format(plant_extra="", extra=extra)))
+
+
+def test_sweep_and_dotted_variant_keys(fmus):
+    extra = """
+[sweep]
+parameter = "plant.mass_factor"
+values = [1.0, [1.1, 1.2, 1.3]]
+labels = ["nominal", "mixed"]
+"""
+    s = load_scenario(write(fmus, BASE.format(plant_extra="", extra=extra)))
+    r = resolve_scenario(s)
+    assert r.parameters["nominal"]["plant"]["mass_factor[3]"] == 1.0  # scalar broadcast over the array
+    assert r.parameters["mixed"]["plant"]["mass_factor[3]"] == 1.3
+    dotted = """
+[[variants]]
+label = "fast"
+controller.lambda = 0.1
+"""
+    s2 = load_scenario(write(fmus, BASE.format(plant_extra="", extra=dotted), "d.toml"))
+    assert dict(s2.variants[0].overrides) == {"controller.lambda": 0.1}
+    assert resolve_scenario(s2).parameters["fast"]["controller"]["lambda"] == 0.1
+
+
+def test_duplicate_labels_missing_fmu_and_bad_toml(fmus, tmp_path):
+    extra = '[[variants]]\nlabel = "a"\n[[variants]]\nlabel = "a"\n'
+    with pytest.raises(ScenarioError, match=r"variants\[2\]\.label: duplicate label 'a'"):
+        load_scenario(write(fmus, BASE.format(plant_extra="", extra=extra)))
+    s = parse_scenario(BASE.format(plant_extra="", extra=""), tmp_path / "a" / "b" / "x.toml")
+    with pytest.raises(ScenarioError, match="FMU file not found.*build_fmus.py"):
+        resolve_scenario(s)
+    with pytest.raises(ScenarioError, match="invalid TOML"):
+        parse_scenario("[scenario\nname=1", tmp_path / "bad.toml")
+    with pytest.raises(ScenarioError, match="scenario file not found"):
+        load_scenario(tmp_path / "missing.toml")

@@ -540,7 +540,7 @@ def load_disturbance_step_response(
         q(t)  = A λ² e^-τ τ² (1 + τ) / 2
         qd(t) = A λ e^-τ τ (2 + 2τ - τ²) / 2
 
-    The deviation peaks at ``τ = 1 + √3`` with ``q ≈ 0.7776 A λ²`` and returns to 0
+    The deviation peaks at ``τ = 1 + √3`` with ``q ≈ 0.906527 A λ²`` and returns to 0
     (integral action).
 
     Parameters

@@ -679,3 +679,16 @@ def test_errors():
     with pytest.raises(ControllerError, match="step size h"):
         ctrl.advance([0, 0], [0, 0], [0, 0], -1e-3)
     assert issubclass(ControllerError, RobopidError)
+
+
+def test_sample_clock_does_not_drift():
+    """10⁵ communication steps of 1 ms (not exact in binary) with Ts = 10 ms: exactly one sample per
+    10 steps, each at the communication point (plain t += h drifts by ~1e-10 s here)."""
+    ctrl = ComputedTorqueController(UnitJoint(), lambda_tuning(0.5), sample_time_s=0.01)
+    ctrl.reset([0.0], [0.0], [0.0])
+    x = [0.0]
+    for k in range(100_000):
+        ctrl.advance(x, x, x, 0.001)
+        if k % 10 == 9:  # a sample instant is now due, the one after it is not
+            assert ctrl.get_state()["next_sample"] == (k + 1) // 10
+    assert abs(ctrl.time_s - 100.0) < 1e-12

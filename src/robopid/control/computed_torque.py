@@ -41,8 +41,10 @@ __all__ = ["MODES", "NominalRobot", "ComputedTorqueController"]
 #: Valid values of ``mode``.
 MODES = ("computed_torque", "pid_gravity")
 
-#: Relative tolerance (fraction of the sample time) for deciding that a sample instant is reached.
-SAMPLE_TIME_RTOL = 1e-9
+#: Relative tolerance (fraction of the sample time) for deciding that a sample instant is reached:
+#: a communication point within ``SAMPLE_TIME_RTOL * sample_time_s`` of ``m * sample_time_s`` is
+#: that sample instant.
+SAMPLE_TIME_RTOL = 1e-6
 
 _STATE_FORMAT = "robopid.ComputedTorqueController/1"
 
@@ -142,6 +144,7 @@ class ComputedTorqueController:
         # run state (see get_state)
         self._initialised = False
         self._time_s = 0.0
+        self._time_comp_s = 0.0  # Neumaier compensation of the clock sum
         self._next_sample = 0
         self._tau_held = np.zeros(n)
         self._u_held = np.zeros(n)
@@ -211,7 +214,20 @@ class ComputedTorqueController:
     def _sample_due(self) -> bool:
         """True if a sample instant coincides with the current time (always, if sample_time_s = 0)."""
         ts = self.sample_time_s
-        return ts == 0.0 or self._next_sample * ts <= self._time_s + SAMPLE_TIME_RTOL * ts
+        return ts == 0.0 or self._next_sample * ts <= self._now() + SAMPLE_TIME_RTOL * ts
+
+    def _now(self) -> float:
+        return self._time_s + self._time_comp_s
+
+    def _tick(self, h: float) -> None:
+        """Add h to the clock with compensated (Neumaier) summation: no drift over millions of steps."""
+        s = self._time_s
+        t = s + h
+        if abs(s) >= abs(h):
+            self._time_comp_s += (s - t) + h
+        else:
+            self._time_comp_s += (h - t) + s
+        self._time_s = t
 
     # -- public API -----------------------------------------------------------------------
     def reset(self, q: Any, qd: Any, q_ref: Any) -> None:
@@ -230,6 +246,7 @@ class ComputedTorqueController:
             raise ControllerError(f"nominal inertia diagonal at q = {q.tolist()} must be positive and finite, got {diag.tolist()}")
         self._inertia_diag = diag
         self._time_s = 0.0
+        self._time_comp_s = 0.0
         self._next_sample = 0
         self._initialised = True
         tau, u, tau_free = self._law(q, qd)
@@ -283,14 +300,14 @@ class ComputedTorqueController:
         if ts == 0.0:
             if h > 0.0:
                 self._sample(q, qd, q_ref, h)
-                self._time_s += h
+                self._tick(h)
             return
-        t_end = self._time_s + h
+        t_end = self._now() + h
         tol = SAMPLE_TIME_RTOL * ts
         while self._next_sample * ts < t_end - tol:
             self._sample(q, qd, q_ref, ts)
             self._next_sample += 1
-        self._time_s = t_end
+        self._tick(h)
 
     @property
     def saturated(self) -> np.ndarray:
@@ -304,16 +321,16 @@ class ComputedTorqueController:
 
     @property
     def time_s(self) -> float:
-        """Controller clock, s since :meth:`reset` (sum of the steps)."""
-        return self._time_s
+        """Controller clock, s since :meth:`reset` (compensated sum of the steps)."""
+        return self._now()
 
     # -- state --------------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
         """The whole internal state as a JSON-serialisable dict of lists/floats (copies).
 
         Keys: ``format``, ``n``, ``mode``, ``initialised``, ``q_f`` (rad), ``z`` (rad·s),
-        ``tau_held`` (N·m), ``u_held`` (rad/s²), ``time_s`` (s), ``next_sample`` (index of the next
-        sample instant), ``saturated``, ``integral_held`` (bools), ``inertia_diag`` (kg·m²).
+        ``tau_held`` (N·m), ``u_held`` (rad/s²), ``time_s`` and ``time_compensation_s`` (s; the clock
+        is their sum), ``next_sample`` (index of the next sample instant), ``saturated``, ``integral_held`` (bools), ``inertia_diag`` (kg·m²).
         ``json.loads(json.dumps(state))`` restores it bitwise with :meth:`set_state`.
         """
         pid = self.pid.get_state()
@@ -327,6 +344,7 @@ class ComputedTorqueController:
             "tau_held": [float(v) for v in self._tau_held],
             "u_held": [float(v) for v in self._u_held],
             "time_s": float(self._time_s),
+            "time_compensation_s": float(self._time_comp_s),
             "next_sample": int(self._next_sample),
             "saturated": [bool(v) for v in self._saturated],
             "integral_held": [bool(v) for v in self._integral_held],
@@ -357,6 +375,9 @@ class ComputedTorqueController:
         time_s = state["time_s"]
         if isinstance(time_s, bool) or not isinstance(time_s, (int, float)) or not math.isfinite(time_s) or time_s < 0:
             raise ControllerError(f"state entry 'time_s' must be a finite float ≥ 0, got {time_s!r}")
+        comp = state["time_compensation_s"]
+        if isinstance(comp, bool) or not isinstance(comp, (int, float)) or not math.isfinite(comp):
+            raise ControllerError(f"state entry 'time_compensation_s' must be a finite float, got {comp!r}")
         nxt = state["next_sample"]
         if isinstance(nxt, bool) or not isinstance(nxt, int) or nxt < 0:
             raise ControllerError(f"state entry 'next_sample' must be an integer ≥ 0, got {nxt!r}")
@@ -370,6 +391,7 @@ class ComputedTorqueController:
         self._u_held = np.array(u_held, dtype=np.float64)
         self._inertia_diag = np.array(diag, dtype=np.float64)
         self._time_s = float(time_s)
+        self._time_comp_s = float(comp)
         self._next_sample = nxt
         self._saturated = bools["saturated"]
         self._integral_held = bools["integral_held"]

@@ -1,0 +1,458 @@
+"""Fixed-step co-simulation algorithm: ordering, initialization and the stepping loop.
+
+Time
+----
+Communication points are ``t_k = t0 + k*h`` for the integer step counter ``k = 0..N``
+(``N = (stop - t0)/h``); time is never accumulated.  A component with ``step_multiple = m``
+communicates only at ``k ≡ 0 (mod m)`` and calls ``fmi2DoStep(t_k, m*h)`` (the last step of a run
+is shortened so that no step passes ``stop``); between its communication points its inputs keep the
+value set at its last communication point and its outputs the value read there (hold).
+
+Data transfer: zero-order hold
+------------------------------
+Every input is set once per communication point of its component and held constant over the
+step ``[t_k, t_k + m h)`` (the FMUs here do not interpolate inputs).  A connection sets
+``u = gain * y + offset``, plus the stimuli bound to ``u`` sampled at ``t_k``.
+
+:attr:`CouplingScheme.GAUSS_SEIDEL` — outputs brought up to date at ``t_k`` in dependency order
+    At each communication point ``t_k``:
+
+    1. read every output that has no direct feedthrough (ModelStructure ``dependencies=""``);
+       these are the values at ``t_k`` left by the previous ``fmi2DoStep``;
+    2. for the components that have direct-feedthrough outputs, in topological order of their
+       feedthrough connections: set the inputs those outputs depend on, then read those outputs
+       — without stepping, so they are the outputs *at* ``t_k`` for inputs at ``t_k``;
+    3. set every remaining input;
+    4. (record, notify observers) and call ``fmi2DoStep(t_k, h)`` on every component.
+
+    Thus every input on ``[t_k, t_{k+1})`` is a function of the outputs *at* ``t_k``: the only
+    approximation is the zero-order hold itself, and no connection adds a delay.  Example: a
+    plant without feedthrough (``q``) and a controller with feedthrough (``tau(q)``): at ``t_k``
+    the plant's ``q(t_k)`` is read, the controller gets ``q(t_k)`` and returns ``tau(t_k)``, and
+    the plant steps from ``t_k`` to ``t_{k+1}`` with ``tau(t_k)`` — a sampled-data loop without
+    extra delay.  Where no feedthrough exists the two schemes coincide.  A cycle of feedthrough
+    outputs (algebraic loop) cannot be ordered and is reported (:class:`AlgebraicLoopError`,
+    naming the cycle); it is not solved.
+
+:attr:`CouplingScheme.JACOBI` — all inputs from the previous communication point's outputs
+    At each ``t_k``: read all outputs of every component (as left by its previous
+    ``fmi2DoStep``), then set all inputs from those values and step every component.  This is
+    the semantics of fmpy's SSP loop (``fmpy.ssp.simulation.simulate_ssp``: after all
+    ``doStep`` calls, outputs are copied to the connected inputs of the next step).  An output
+    with direct feedthrough is *not* re-evaluated after its inputs change, so every
+    feedthrough path adds one communication step of delay: with a plant ``q`` and a feedthrough
+    controller, the plant steps over ``[t_k, t_{k+1})`` with ``tau`` computed from ``q(t_{k-1})``.
+    Algebraic loops need no special treatment (each is broken by that delay).
+
+Initialization
+--------------
+For every component: ``fmi2Instantiate``, ``fmi2SetupExperiment(t0, stop)``, set parameters and
+start values (before ``fmi2EnterInitializationMode``, the state in which FMI 2.0 allows setting
+variables with ``initial = exact`` *or* ``approx``), ``fmi2EnterInitializationMode``; then the
+outputs are propagated to the connected inputs once in the Gauss-Seidel dependency order above
+(whatever the scheme, so that feedthrough outputs at ``t0`` are consistent), then
+``fmi2ExitInitializationMode`` for every component.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import enum
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from robopid.cosim.connections import Connection
+from robopid.cosim.errors import AlgebraicLoopError, CosimConfigError, CosimError
+from robopid.cosim.fmu import FmuInstance
+
+_c_uint_p = ctypes.POINTER(ctypes.c_uint)
+
+
+class CouplingScheme(enum.Enum):
+    """How inputs are computed at a communication point (see the module docstring).
+
+    The values are the spellings scenario files use: ``CouplingScheme("gauss-seidel")``.
+    """
+
+    GAUSS_SEIDEL = "gauss-seidel"
+    JACOBI = "jacobi"
+
+
+# ---------------------------------------------------------------------------------------------
+# Ordering
+# ---------------------------------------------------------------------------------------------
+
+
+def feedthrough_order(
+    component_names: Sequence[str],
+    read_outputs: Mapping[str, Sequence[str]],
+    dependencies: Mapping[str, Mapping[str, Sequence[str]]],
+    connections: Sequence[Connection],
+) -> list[str]:
+    """Order in which components with direct-feedthrough outputs are evaluated at ``t_k``.
+
+    Parameters
+    ----------
+    component_names : sequence of str
+        All components, in declaration order (ties keep this order).
+    read_outputs : mapping of str to sequence of str
+        For each component, the outputs the master reads (connected or recorded).
+    dependencies : mapping of str to mapping of str to sequence of str
+        For each component, each output's direct-feedthrough inputs.
+    connections : sequence of Connection
+
+    Returns
+    -------
+    list of str
+        The components having at least one read output with direct feedthrough, such that a
+        component comes after every component whose feedthrough output drives one of the
+        inputs its own feedthrough outputs depend on.
+
+    Raises
+    ------
+    AlgebraicLoopError
+        If the feedthrough outputs form a cycle; ``cycle`` names ``component.variable`` along it.
+    """
+    ft_outputs = {
+        c: [o for o in read_outputs.get(c, ()) if dependencies[c].get(o)] for c in component_names
+    }
+    ft_inputs = {c: {i for o in ft_outputs[c] for i in dependencies[c][o]} for c in component_names}
+    nodes = [c for c in component_names if ft_outputs[c]]
+    edges: dict[str, list[str]] = {c: [] for c in nodes}
+    indegree = {c: 0 for c in nodes}
+    for conn in connections:
+        a, b = conn.from_component, conn.to_component
+        if a in edges and b in edges and conn.from_variable in ft_outputs[a] and conn.to_variable in ft_inputs[b]:
+            if b not in edges[a]:
+                edges[a].append(b)
+                indegree[b] += 1
+    order: list[str] = []
+    ready = [c for c in nodes if indegree[c] == 0]
+    while ready:
+        c = ready.pop(0)
+        order.append(c)
+        for b in edges[c]:
+            indegree[b] -= 1
+            if indegree[b] == 0:
+                ready.append(b)
+                ready.sort(key=nodes.index)
+    if len(order) == len(nodes):
+        return order
+    cycle = _variable_cycle(nodes, ft_outputs, dependencies, connections)
+    if cycle:
+        raise AlgebraicLoopError(cycle)
+    stuck = [c for c in nodes if c not in order]
+    raise CosimConfigError(
+        f"components {', '.join(stuck)} depend on each other's feedthrough outputs in a cycle that "
+        "is not an algebraic loop at the variable level; the component-level Gauss-Seidel order "
+        "cannot handle it (use JACOBI)"
+    )
+
+
+def _variable_cycle(nodes, ft_outputs, dependencies, connections) -> list[str]:
+    """A cycle ``[c.y, d.u, d.y2, c.u, ...]`` through feedthrough outputs, or [] if none."""
+    graph: dict[str, list[str]] = {}
+    for c in nodes:
+        for o in ft_outputs[c]:
+            for i in dependencies[c][o]:
+                graph.setdefault(f"{c}.{i}", []).append(f"{c}.{o}")
+    for conn in connections:
+        if conn.from_component in ft_outputs and conn.from_variable in ft_outputs[conn.from_component]:
+            graph.setdefault(conn.source, []).append(conn.destination)
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> list[str]:
+        state[node] = 1
+        stack.append(node)
+        for nxt in graph.get(node, ()):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):]
+            if nxt not in state:
+                found = visit(nxt)
+                if found:
+                    return found
+        stack.pop()
+        state[node] = 2
+        return []
+
+    for start in list(graph):
+        if start not in state:
+            found = visit(start)
+            if found:
+                # start the report at an output, as users read "a.y -> b.u -> b.y -> a.u"
+                outputs = [i for i, n in enumerate(found) if n.split(".", 1)[1] in ft_outputs[n.split(".", 1)[0]]]
+                k = outputs[0] if outputs else 0
+                return found[k:] + found[:k]
+    return []
+
+
+# ---------------------------------------------------------------------------------------------
+# Runtime structures
+# ---------------------------------------------------------------------------------------------
+
+
+def _vr_array(vrs: Sequence[int]):
+    return (ctypes.c_uint * max(len(vrs), 1))(*vrs)
+
+
+class _InputGroup:
+    """Inputs of one component set by one fmi2SetReal call: values = take(src) * gain + bias[k]."""
+
+    def __init__(self, vrs, src, gain, bias, buffer, offset_items):
+        n = len(vrs)
+        self.n = n
+        self.vr = _vr_array(vrs)
+        self.src = np.asarray(src, dtype=np.intp)
+        self.gain = None if np.all(np.asarray(gain) == 1.0) else np.asarray(gain, dtype=float)
+        self.bias = bias  # (N+1, n) array or None (all zero)
+        self.ptr = ctypes.cast(ctypes.byref(buffer, 8 * offset_items), ctypes.POINTER(ctypes.c_double))
+        self.values = np.frombuffer(buffer, dtype=np.float64, count=n, offset=8 * offset_items) if n else np.empty(0)
+
+
+class _Unit:
+    """Runtime of one component: instance, value-reference arrays, buffer pointers."""
+
+    def __init__(self, index, instance: FmuInstance, step_multiple: int):
+        self.index = index
+        self.instance = instance
+        self.name = instance.name
+        self.m = step_multiple
+
+
+class FixedStepAlgorithm:
+    """Fixed communication step algorithm over instantiated FMUs (see the module docstring).
+
+    Parameters
+    ----------
+    instances : sequence of FmuInstance
+        One per component, in declaration order.
+    step_multiples : sequence of int
+        Per component: steps every that many base steps.
+    connections : sequence of Connection
+        Checked Real connections.
+    input_bias : mapping of (str, str) to ndarray, shape (N+1,)
+        Per (component, input): the stimuli summed on the grid (added to the connection value).
+    read_outputs : mapping of str to sequence of str
+        Per component: the Real outputs read at every communication point.
+    scheme : CouplingScheme
+    start_s, step_size_s : float
+    n_steps : int
+    """
+
+    def __init__(
+        self,
+        instances: Sequence[FmuInstance],
+        step_multiples: Sequence[int],
+        connections: Sequence[Connection],
+        input_bias: Mapping[tuple[str, str], np.ndarray],
+        read_outputs: Mapping[str, Sequence[str]],
+        scheme: CouplingScheme,
+        start_s: float,
+        step_size_s: float,
+        n_steps: int,
+    ):
+        self.scheme = CouplingScheme(scheme)
+        self.start_s = float(start_s)
+        self.step_size_s = float(step_size_s)
+        self.n_steps = int(n_steps)
+        names = [inst.name for inst in instances]
+        self.units = [_Unit(i, inst, m) for i, (inst, m) in enumerate(zip(instances, step_multiples))]
+        by_name = {u.name: u for u in self.units}
+        deps = {inst.name: inst.description.output_dependencies for inst in instances}
+        if self.scheme is CouplingScheme.GAUSS_SEIDEL:
+            self.gauss_seidel_order = feedthrough_order(names, read_outputs, deps, connections)
+        else:
+            try:
+                self.gauss_seidel_order = feedthrough_order(names, read_outputs, deps, connections)
+            except CosimConfigError:  # Jacobi runs loops; initialize them in declaration order
+                self.gauss_seidel_order = [
+                    n for n in names if any(deps[n].get(o) for o in read_outputs.get(n, ()))
+                ]
+        self._order_units = [by_name[c] for c in self.gauss_seidel_order]
+        self._init_order_units = self._order_units
+
+        # --- output slots: per component [non-feedthrough | feedthrough] contiguous ---
+        self.slot: dict[str, int] = {}
+        total = 0
+        layout = []
+        for unit in self.units:
+            variables = unit.instance.description.variables
+            outs = list(read_outputs.get(unit.name, ()))
+            nonft = [o for o in outs if not deps[unit.name].get(o)]
+            ft = [o for o in outs if deps[unit.name].get(o)]
+            layout.append((nonft, ft))
+            for o in nonft + ft:
+                self.slot[f"{unit.name}.{o}"] = total
+                total += 1
+            unit.n_nonft, unit.n_ft = len(nonft), len(ft)
+            unit.out_vr_nonft = _vr_array([variables[o].value_reference for o in nonft])
+            unit.out_vr_ft = _vr_array([variables[o].value_reference for o in ft])
+            unit.out_vr_all = _vr_array([variables[o].value_reference for o in nonft + ft])
+            unit.ft_inputs = {i for o in ft for i in deps[unit.name][o]}
+        self.zero_slot = total
+        self._buffer = (ctypes.c_double * (total + 1))()
+        self.values = np.frombuffer(self._buffer, dtype=np.float64)
+        for unit in self.units:
+            first = self.slot[f"{unit.name}.{layout[unit.index][0][0]}"] if unit.n_nonft else None
+            first_ft = self.slot[f"{unit.name}.{layout[unit.index][1][0]}"] if unit.n_ft else None
+            base = first if first is not None else (first_ft if first_ft is not None else 0)
+            unit.out_ptr_all = ctypes.cast(ctypes.byref(self._buffer, 8 * base), ctypes.POINTER(ctypes.c_double))
+            unit.out_ptr_nonft = unit.out_ptr_all
+            ft_base = first_ft if first_ft is not None else 0
+            unit.out_ptr_ft = ctypes.cast(ctypes.byref(self._buffer, 8 * ft_base), ctypes.POINTER(ctypes.c_double))
+
+        # --- inputs: per component [feedthrough-relevant | other] contiguous ---
+        source_of = {(c.to_component, c.to_variable): c for c in connections}
+        driven: dict[str, list[str]] = {u.name: [] for u in self.units}
+        for comp, var in list(source_of) + list(input_bias):
+            if var not in driven[comp]:
+                driven[comp].append(var)
+        grid_len = self.n_steps + 1
+        self.input_position: dict[str, tuple[int, int]] = {}  # "c.u" -> (unit index, position)
+        for unit in self.units:
+            variables = unit.instance.description.variables
+            names_in = driven[unit.name]
+            ft_in = [i for i in names_in if i in unit.ft_inputs]
+            other_in = [i for i in names_in if i not in unit.ft_inputs]
+            ordered = ft_in + other_in
+            unit.in_buffer = (ctypes.c_double * max(len(ordered), 1))()
+            unit.in_values = np.frombuffer(unit.in_buffer, dtype=np.float64, count=len(ordered))
+            for pos, name in enumerate(ordered):
+                self.input_position[f"{unit.name}.{name}"] = (unit.index, pos)
+            groups = []
+            for names_g, offset_items in ((ft_in, 0), (other_in, len(ft_in)), (ordered, 0)):
+                vrs, src, gain = [], [], []
+                bias = np.zeros((grid_len, len(names_g))) if names_g else None
+                has_bias = False
+                for j, name in enumerate(names_g):
+                    vrs.append(variables[name].value_reference)
+                    conn = source_of.get((unit.name, name))
+                    if conn is not None:
+                        src.append(self.slot[conn.source])
+                        gain.append(conn.factor)
+                        if conn.offset:
+                            bias[:, j] += conn.offset
+                            has_bias = True
+                    else:
+                        src.append(self.zero_slot)
+                        gain.append(1.0)
+                    extra = input_bias.get((unit.name, name))
+                    if extra is not None:
+                        bias[:, j] += extra
+                        has_bias = True
+                groups.append(_InputGroup(vrs, src, gain, bias if has_bias else None, unit.in_buffer, offset_items))
+            unit.in_ft, unit.in_other, unit.in_all = groups
+
+    # -----------------------------------------------------------------------------------------
+
+    def _fail(self, unit: _Unit, function: str, status: int, time_s: float):
+        unit.instance.failed = unit.instance.failed or status >= 3
+        raise CosimError(unit.name, function, time_s, status, list(unit.instance.log_messages))
+
+    def _set(self, unit: _Unit, group: _InputGroup, k: int, t: float) -> None:
+        if group.n == 0:
+            return
+        vals = group.values
+        np.take(self.values, group.src, out=vals)
+        if group.gain is not None:
+            vals *= group.gain
+        if group.bias is not None:
+            vals += group.bias[k]
+        status = unit.instance.set_real(unit.instance.handle, group.vr, group.n, group.ptr)
+        if status > 1:
+            self._fail(unit, "fmi2SetReal", status, t)
+
+    def _get(self, unit: _Unit, vr, n: int, ptr, t: float) -> None:
+        if n == 0:
+            return
+        status = unit.instance.get_real(unit.instance.handle, vr, n, ptr)
+        if status > 1:
+            self._fail(unit, "fmi2GetReal", status, t)
+
+    def update_gauss_seidel(self, k: int, order: Sequence[_Unit] | None = None) -> None:
+        """Phases 1-3 of Gauss-Seidel at step ``k`` for the components communicating at ``k``.
+
+        (At the final point ``k = N`` every component communicates: its last step ended there.)
+        """
+        t = self.start_s + k * self.step_size_s
+        order = self._order_units if order is None else order
+        last = k == self.n_steps
+        for unit in self.units:
+            if k % unit.m == 0 or last:
+                self._get(unit, unit.out_vr_nonft, unit.n_nonft, unit.out_ptr_nonft, t)
+        for unit in order:
+            if k % unit.m == 0 or last:
+                self._set(unit, unit.in_ft, k, t)
+                self._get(unit, unit.out_vr_ft, unit.n_ft, unit.out_ptr_ft, t)
+        for unit in self.units:
+            if k % unit.m == 0 or last:
+                self._set(unit, unit.in_other, k, t)
+
+    def update_jacobi(self, k: int) -> None:
+        """Read all outputs, then set all inputs, for the components communicating at ``k``."""
+        t = self.start_s + k * self.step_size_s
+        last = k == self.n_steps
+        for unit in self.units:
+            if k % unit.m == 0 or last:
+                self._get(unit, unit.out_vr_all, unit.n_nonft + unit.n_ft, unit.out_ptr_all, t)
+        for unit in self.units:
+            if k % unit.m == 0 or last:
+                self._set(unit, unit.in_all, k, t)
+
+    def initialize_propagation(self) -> None:
+        """Propagate outputs to inputs at t0 (in initialization mode), Gauss-Seidel order.
+
+        (With JACOBI and an algebraic loop: once, in declaration order.)
+        """
+        self.update_gauss_seidel(0, self._init_order_units)
+
+    def update(self, k: int) -> None:
+        """Bring inputs up to date at communication point ``k`` (scheme-dependent)."""
+        if self.scheme is CouplingScheme.JACOBI:
+            self.update_jacobi(k)
+        else:
+            self.update_gauss_seidel(k)
+
+    def step(self, k: int) -> None:
+        """``fmi2DoStep(t_k, m h)`` for every component communicating at ``k``."""
+        t = self.start_s + k * self.step_size_s
+        h = self.step_size_s
+        remaining = self.n_steps - k
+        for unit in self.units:
+            if k % unit.m == 0:
+                size = h * (unit.m if unit.m <= remaining else remaining)
+                status = unit.instance.do_step(unit.instance.handle, t, size, 1)
+                if status > 1:
+                    self._fail(unit, "fmi2DoStep", status, t)
+
+    def run(
+        self,
+        record: Callable[[int], None] | None,
+        record_every: int,
+        step_complete: Callable[[int, float], None] | None,
+    ) -> None:
+        """Steps k = 0..N-1, then the final update at N.
+
+        ``record(k)`` is called at every ``k`` with ``k % record_every == 0`` and at ``k = N``,
+        after the inputs at ``t_k`` are set (before stepping); ``step_complete(k + 1, t_{k+1})``
+        after each step.
+        """
+        n = self.n_steps
+        update = self.update
+        step = self.step
+        t0, h = self.start_s, self.step_size_s
+        for k in range(n):
+            update(k)
+            if record is not None and k % record_every == 0:
+                record(k)
+            step(k)
+            if step_complete is not None:
+                step_complete(k + 1, t0 + (k + 1) * h)
+        update(n)
+        if record is not None:
+            record(n)
+
+
+__all__ = ["CouplingScheme", "FixedStepAlgorithm", "feedthrough_order"]

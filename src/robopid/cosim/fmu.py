@@ -1,0 +1,367 @@
+"""Thin wrapper around one FMI 2.0 Co-Simulation FMU file and its running instances.
+
+:func:`load_fmu` reads and checks the file once (modelDescription, FMI version, Co-Simulation
+support, binary for this platform, archive member names) and extracts it once per file into a
+private temporary directory; :class:`FmuInstance` wraps one ``fmpy.fmi2.FMU2Slave`` with its own
+log-message buffer.  Nothing here knows what the FMU models.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import ctypes
+import itertools
+import os
+import shutil
+import tempfile
+import threading
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+from typing import Mapping
+
+import fmpy
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+
+from robopid.cosim.errors import FmuFileError
+
+_STATUS_LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+LOG_BUFFER_SIZE = 200
+"""Number of most recent FMU log messages kept per instance."""
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar variable of an FMU as declared in its modelDescription.
+
+    ``unit`` is the ``unit`` attribute, else the unit of the ``declaredType``, else None.
+    """
+
+    name: str
+    value_reference: int
+    type: str  # "Real", "Integer", "Boolean", "String", "Enumeration"
+    causality: str  # "parameter", "calculatedParameter", "input", "output", "local", "independent"
+    variability: str  # "constant", "fixed", "tunable", "discrete", "continuous"
+    unit: str | None
+    description: str | None
+    start: str | None
+
+
+@dataclass(frozen=True)
+class FmuDescription:
+    """What the master needs to know about one FMU file (immutable, shared by its instances).
+
+    Attributes
+    ----------
+    path : Path
+        The FMU file.
+    model_identifier, guid, model_name : str
+    variables : mapping of str to Variable
+        By variable name.
+    output_dependencies : mapping of str to tuple of str
+        For every output, the inputs it depends on *directly* (ModelStructure/Outputs
+        ``dependencies``; an output without that attribute depends on every input, as FMI 2.0 says).
+    unzip_dir : Path
+        Where the file was extracted (shared by all instances; removed at interpreter exit).
+    """
+
+    path: Path
+    model_identifier: str
+    guid: str
+    model_name: str
+    variables: Mapping[str, Variable]
+    output_dependencies: Mapping[str, tuple[str, ...]]
+    unzip_dir: Path = field(repr=False)
+
+    def feedthrough_inputs(self, output: str) -> tuple[str, ...]:
+        """Inputs on which ``output`` depends directly (empty: no direct feedthrough)."""
+        return self.output_dependencies.get(output, ())
+
+
+_cache: dict[tuple[str, int, int], FmuDescription] = {}
+_cache_lock = threading.Lock()
+_unzip_dirs: list[Path] = []
+
+
+@atexit.register
+def _remove_unzip_dirs() -> None:
+    for directory in _unzip_dirs:
+        shutil.rmtree(directory, ignore_errors=True)
+
+
+def _check_member_names(path: Path, names: list[str]) -> None:
+    """Refuse archive members that would land outside the extraction directory."""
+    for name in names:
+        pure = PurePosixPath(name)
+        if (
+            "\\" in name
+            or name.startswith("/")
+            or ":" in name
+            or ".." in pure.parts
+            or "\x00" in name
+        ):
+            raise FmuFileError(
+                f"{path}: unsafe member name {name!r} in the archive "
+                "(absolute, drive letter, backslash or '..'); refusing to extract"
+            )
+
+
+def load_fmu(path: str | os.PathLike) -> FmuDescription:
+    """Read, check and extract an FMI 2.0 Co-Simulation FMU (once per file content).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.fmu`` file.
+
+    Returns
+    -------
+    FmuDescription
+        Cached by (resolved path, size, modification time): a second call for the same file
+        returns the same object without extracting again.
+
+    Raises
+    ------
+    FmuFileError
+        Missing or corrupt file, unsafe archive member, FMI version other than 2.0, no
+        Co-Simulation interface (Model-Exchange only), or no binary for this platform.
+    """
+    path = Path(path)
+    try:
+        stat = path.resolve().stat()
+    except OSError:
+        raise FmuFileError(f"{path}: no such FMU file") from None
+    if not path.is_file():
+        raise FmuFileError(f"{path}: not a file (expected an .fmu ZIP archive)")
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    with _cache_lock:
+        cached = _cache.get(key)
+        if cached is not None:
+            return cached
+        description = _load_uncached(path)
+        _cache[key] = description
+        return description
+
+
+def _load_uncached(path: Path) -> FmuDescription:
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+            corrupt = archive.testzip()
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise FmuFileError(f"{path}: not a valid FMU (corrupt or not a ZIP archive: {exc})") from None
+    if corrupt is not None:
+        raise FmuFileError(f"{path}: corrupt archive member {corrupt!r}")
+    _check_member_names(path, names)
+    if "modelDescription.xml" not in names:
+        raise FmuFileError(f"{path}: no modelDescription.xml in the archive")
+    try:
+        md = read_model_description(str(path), validate=True)
+    except Exception as exc:  # fmpy raises bare Exception / ValidationError / lxml errors
+        detail = " ".join(str(exc).split())
+        raise FmuFileError(f"{path}: invalid modelDescription.xml: {detail}") from None
+    if md.fmiVersion != "2.0":
+        raise FmuFileError(f"{path}: FMI version {md.fmiVersion}, expected 2.0")
+    if md.coSimulation is None:
+        raise FmuFileError(
+            f"{path}: no Co-Simulation interface (Model Exchange only); the master needs FMI 2.0 CS"
+        )
+    identifier = md.coSimulation.modelIdentifier
+    binary = f"binaries/{fmpy.platform}/{identifier}{fmpy.sharedLibraryExtension}"
+    if binary not in names:
+        platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
+        raise FmuFileError(
+            f"{path}: no binary for this platform ({binary} missing; has: {', '.join(platforms) or 'none'})"
+        )
+
+    variables: dict[str, Variable] = {}
+    for sv in md.modelVariables:
+        unit = sv.unit
+        if unit is None and sv.declaredType is not None:
+            unit = sv.declaredType.unit
+        variables[sv.name] = Variable(
+            name=sv.name,
+            value_reference=int(sv.valueReference),
+            type=sv.type,
+            causality=sv.causality or "local",
+            variability=sv.variability or "continuous",
+            unit=unit or None,
+            description=sv.description,
+            start=sv.start,
+        )
+    inputs = tuple(v.name for v in variables.values() if v.causality == "input")
+    dependencies: dict[str, tuple[str, ...]] = {}
+    for unknown in md.outputs:
+        if unknown.dependencies is None:  # FMI 2.0: absent attribute = depends on all knowns
+            dependencies[unknown.variable.name] = inputs
+        else:
+            dependencies[unknown.variable.name] = tuple(
+                d.name for d in unknown.dependencies if d.causality == "input"
+            )
+    for v in variables.values():  # an output missing from ModelStructure: assume the worst
+        if v.causality == "output" and v.name not in dependencies:
+            dependencies[v.name] = inputs
+
+    unzip_dir = Path(tempfile.mkdtemp(prefix=f"robopid_{identifier}_"))
+    _unzip_dirs.append(unzip_dir)
+    try:
+        extract(str(path), unzipdir=str(unzip_dir))
+    except Exception as exc:
+        raise FmuFileError(f"{path}: extraction failed: {exc}") from None
+    return FmuDescription(
+        path=path,
+        model_identifier=identifier,
+        guid=md.guid,
+        model_name=md.modelName,
+        variables=variables,
+        output_dependencies=dependencies,
+        unzip_dir=unzip_dir,
+    )
+
+
+# fmpy's native logger proxy (it formats the variadic C message) keeps ONE Python logger for the
+# whole process: registering a second callbacks struct redirects every FMU's messages to the last
+# one.  So all instances share one logger that dispatches on componentEnvironment (an id).
+_log_ids = itertools.count(1)
+_log_targets: dict[int, collections.deque] = {}
+
+
+def _format_log(status, category, message) -> str:
+    label = _STATUS_LABELS[status] if 0 <= status < len(_STATUS_LABELS) else str(status)
+    text = message.decode("utf-8", "replace") if message else ""
+    cat = category.decode("utf-8", "replace") if category else ""
+    return f"[{label}] {cat}: {text}" if cat else f"[{label}] {text}"
+
+
+def _dispatch_log(env, instance_name, status, category, message) -> None:
+    target = _log_targets.get(env or 0)
+    if target is not None:
+        target.append(_format_log(status, category, message))
+    else:  # an FMU not created by this module (fmpy's own default callbacks were redirected)
+        fmpy.fmi1.printLogMessage(env, instance_name, status, category, message)
+
+
+_shared_logger = fmi2CallbackLoggerTYPE(_dispatch_log)
+_allocate = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+_free = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+
+
+def _make_callbacks(log_id: int) -> fmi2CallbackFunctions:
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _shared_logger
+    callbacks.allocateMemory = _allocate
+    callbacks.freeMemory = _free
+    callbacks.componentEnvironment = log_id
+    try:
+        from fmpy.logging import addLoggerProxy  # formats the variadic message in C
+
+        addLoggerProxy(ctypes.byref(callbacks))
+    except (ImportError, OSError, AttributeError):  # pragma: no cover - platform without the proxy
+        pass
+    return callbacks
+
+
+class FmiCallFailed(Exception):
+    """Internal: an FMI function returned discard/error/fatal (converted to CosimError by the master)."""
+
+    def __init__(self, function: str, status: int):
+        super().__init__(function, status)
+        self.function = function
+        self.status = status
+
+
+class FmuInstance:
+    """One instantiated FMU (``fmpy.fmi2.FMU2Slave``) with its own log buffer.
+
+    The raw ctypes entry points (``get_real``, ``set_real``, ``do_step``, ...) are exposed for the
+    master's inner loop; they take the C component pointer ``self.handle`` first and return the FMI
+    status, which the caller must check (``> 1`` is a failure).
+    """
+
+    def __init__(self, description: FmuDescription, instance_name: str, logging_on: bool = True):
+        self.description = description
+        self.name = instance_name
+        self.log_messages: collections.deque[str] = collections.deque(maxlen=LOG_BUFFER_SIZE)
+        self.failed = False
+        self._log_id = next(_log_ids)
+        _log_targets[self._log_id] = self.log_messages
+        self._callbacks = _make_callbacks(self._log_id)
+        try:
+            self.slave = FMU2Slave(
+                guid=description.guid,
+                unzipDirectory=str(description.unzip_dir),
+                modelIdentifier=description.model_identifier,
+                instanceName=instance_name,
+            )
+        except Exception as exc:
+            raise FmuFileError(f"{description.path}: cannot load the FMU's binary: {exc}") from None
+        self._instantiated = False
+        try:
+            self.slave.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+        except Exception:
+            self.slave.freeLibrary()
+            raise FmiCallFailed("fmi2Instantiate", 3) from None
+        self._instantiated = True
+        functions = self.slave._functions
+        self.handle = self.slave.component
+        self.get_real = functions["fmi2GetReal"]
+        self.set_real = functions["fmi2SetReal"]
+        self.get_integer = functions["fmi2GetInteger"]
+        self.set_integer = functions["fmi2SetInteger"]
+        self.get_boolean = functions["fmi2GetBoolean"]
+        self.set_boolean = functions["fmi2SetBoolean"]
+        self.do_step = functions["fmi2DoStep"]
+
+    def call(self, function: str, *args):
+        """Call an fmpy ``FMU2Slave`` method; raise FmiCallFailed(function, status) on failure."""
+        try:
+            return getattr(self.slave, function)(*args)
+        except fmpy.fmi1.FMICallException as exc:
+            self.failed = True
+            raise FmiCallFailed(exc.function, exc.status) from None
+
+    def set_values(self, values: Mapping[str, object]) -> None:
+        """Set start values / parameters by name (Real, Integer, Enumeration, Boolean, String)."""
+        groups: dict[str, tuple[list[int], list]] = {}
+        for name, value in values.items():
+            var = self.description.variables[name]
+            vrs, vals = groups.setdefault(var.type, ([], []))
+            vrs.append(var.value_reference)
+            vals.append(value)
+        for type_name, (vrs, vals) in groups.items():
+            if type_name == "Real":
+                self.call("setReal", vrs, [float(v) for v in vals])
+            elif type_name in ("Integer", "Enumeration"):
+                self.call("setInteger", vrs, [int(v) for v in vals])
+            elif type_name == "Boolean":
+                self.call("setBoolean", vrs, [bool(v) for v in vals])
+            else:
+                self.call("setString", vrs, [str(v) for v in vals])
+
+    def close(self) -> None:
+        """Terminate (unless failed) and free the instance; never raises."""
+        if not self._instantiated:
+            return
+        self._instantiated = False
+        if not self.failed:
+            try:
+                self.slave.terminate()
+            except Exception:  # noqa: BLE001 - cleanup must go on; the FMU's log has the cause
+                pass
+        try:
+            self.slave.freeInstance()
+        except Exception:  # noqa: BLE001
+            pass
+        _log_targets.pop(self._log_id, None)
+
+
+
+__all__ = ["Variable", "FmuDescription", "FmuInstance", "load_fmu", "FmiCallFailed", "LOG_BUFFER_SIZE"]

@@ -607,3 +607,14 @@ def test_load_robot_tip_and_errors(tmp_path):
         load_robot(tmp_path / "missing.urdf")
     with pytest.raises(RobotDescriptionError, match="not found"):
         load_robot("does/not/exist.urdf")
+
+
+def test_builtin_file_name_resolves_to_builtin(tmp_path, monkeypatch):
+    from robopid.robots import load_robot
+
+    monkeypatch.chdir(tmp_path)
+    assert load_robot("neuroarm3.urdf").model.name == "neuroarm3"
+    # a local file of that name wins over the built-in
+    write(tmp_path, link("base"), joint("j1", "revolute", "base", "l1"), link("l1", inertial()),
+          name="local", filename="neuroarm3.urdf")
+    assert load_robot("neuroarm3.urdf").model.name == "local"

@@ -48,9 +48,13 @@ def _resolve(name_or_path) -> Path:
     if isinstance(name_or_path, os.PathLike):
         return Path(name_or_path)
     text = str(name_or_path)
-    looks_like_path = os.sep in text or "/" in text or text.lower().endswith((".urdf", ".xml"))
-    if os.path.exists(text) or looks_like_path:
+    has_directory = os.sep in text or "/" in text
+    if os.path.exists(text) or has_directory:
         return Path(text)
+    if text.lower().endswith((".urdf", ".xml")):
+        key = text[: -len(".urdf")].lower() if text.lower().endswith(".urdf") else None
+        # "neuroarm3.urdf" means the built-in unless such a file exists here.
+        return builtin_urdf_path(key) if key in builtin_robots() else Path(text)
     return builtin_urdf_path(text)
 
 

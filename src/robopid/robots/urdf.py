@@ -20,7 +20,6 @@ joint/link at fault.
 from __future__ import annotations
 
 import difflib
-import logging
 import os
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
@@ -95,7 +94,8 @@ def load_chain_model(path, tip: str | None = None, gravity=(0.0, 0.0, -9.81)) ->
     urdf = _parse(where)
     tree = _build_tree(where, urdf)
     chain, tool = _select_chain(tree, tip)
-    locked = [j for j in tree.joints.values() if j.type != "fixed" and j not in chain]
+    chain_names = {j.name for j in chain}
+    locked = [j for j in tree.joints.values() if j.type != "fixed" and j.name not in chain_names]
     _check_chain_joints(tree, chain)
     _check_locked_joints(tree, locked, chain)
     poses, bodies = _poses_and_bodies(tree, chain, locked)
@@ -114,10 +114,6 @@ def _parse(where: str):
     _strict_xml_checks(where)
     import yourdfpy
 
-    # yourdfpy logs parse problems itself before recovering; errors are ours to report.
-    logger = logging.getLogger("yourdfpy")
-    previous = logger.level
-    logger.setLevel(logging.CRITICAL)
     try:
         return yourdfpy.URDF.load(
             where,
@@ -128,8 +124,6 @@ def _parse(where: str):
         )
     except (ValueError, KeyError, AttributeError, TypeError, IndexError) as exc:
         raise RobotDescriptionError(f"{where}: cannot read URDF ({type(exc).__name__}: {exc})") from exc
-    finally:
-        logger.setLevel(previous)
 
 
 def _strict_xml_checks(where: str) -> None:

@@ -692,3 +692,36 @@ def test_sample_clock_does_not_drift():
         if k % 10 == 9:  # a sample instant is now due, the one after it is not
             assert ctrl.get_state()["next_sample"] == (k + 1) // 10
     assert abs(ctrl.time_s - 100.0) < 1e-12
+
+
+# ----------------------------------------------------------------------------------------------
+# With the project's robot model (skipped until robopid.dynamics / robopid.robots exist)
+# ----------------------------------------------------------------------------------------------
+def _neuroarm3():
+    pytest.importorskip("robopid.dynamics.rodrigues")
+    robots = pytest.importorskip("robopid.robots")
+    return robots.load_robot("neuroarm3")
+
+
+def test_with_project_robot_torque_and_bumpless_start():
+    robot = _neuroarm3()
+    q0 = np.array([0.0, math.pi / 4, 0.0])
+    ctrl = ComputedTorqueController(robot, lambda_tuning(0.5))
+    ctrl.reset(q0, np.zeros(3), q0)
+    tau, u = ctrl.output(q0, np.zeros(3), q0)
+    assert np.all(u == 0.0)
+    np.testing.assert_allclose(tau, -robot.gravity(q0), rtol=1e-12)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        q, qd = rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3)
+        ctrl.advance(q, qd, np.ones(3), 0.01)
+        tau, u = ctrl.output(q, qd, np.ones(3))
+        np.testing.assert_allclose(tau, robot.inverse_dynamics(q, qd, u), rtol=1e-10, atol=1e-10)
+
+
+def test_with_project_robot_exact_model_is_linear():
+    robot = _neuroarm3()
+    lam, q0, r = 0.1, np.array([0.0, math.pi / 4, 0.0]), np.ones(3)
+    out = _run_arm(ComputedTorqueController(robot, lambda_tuning(lam)), robot, q0, r, 0.8, 1e-3)
+    err = max(np.max(np.abs(q - (q0 + (r - q0) * closed_loop_step(t, lam))) / np.abs(r - q0)) for t, q in out)
+    assert err < 0.01, f"max deviation {err:.3%} of the step"

@@ -16,6 +16,8 @@ __version__ = "0.1.0"
 _LAZY = {
     "load_robot": "robopid.robots",
     "builtin_robots": "robopid.robots",
+    "builtin_urdf_path": "robopid.robots",
+    "load_chain_model": "robopid.robots.urdf",
     "Robot": "robopid.dynamics.rodrigues",
     "ChainModel": "robopid.dynamics.model",
     "lambda_tuning": "robopid.control.tuning",

@@ -17,6 +17,7 @@ import shutil
 import tempfile
 import threading
 import zipfile
+from xml.etree import ElementTree
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Mapping
@@ -163,6 +164,14 @@ def _load_uncached(path: Path) -> FmuDescription:
     _check_member_names(path, names)
     if "modelDescription.xml" not in names:
         raise FmuFileError(f"{path}: no modelDescription.xml in the archive")
+    try:  # the version first: FMI 1.0/3.0 descriptions are not 2.0 documents to validate
+        with zipfile.ZipFile(path) as archive:
+            root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    except ElementTree.ParseError as exc:
+        raise FmuFileError(f"{path}: modelDescription.xml is not well-formed XML: {exc}") from None
+    version = root.get("fmiVersion")
+    if version != "2.0":
+        raise FmuFileError(f"{path}: FMI version {version}, expected 2.0 (FMI 2.0 Co-Simulation)")
     try:
         md = read_model_description(str(path), validate=True)
     except Exception as exc:  # fmpy raises bare Exception / ValidationError / lxml errors

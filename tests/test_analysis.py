@@ -460,3 +460,33 @@ def test_choose_lambda_infeasible_and_unbounded():
         choose_lambda(max_ms=1.0, step_size_s=1e-3)
     with pytest.raises(TuningError, match="delay_steps"):
         choose_lambda(max_mn=10.0, delay_steps=1)
+
+
+# ----------------------------------------------------------------------------- API hygiene
+
+
+def test_loop_functions_validate_on_construction():
+    from robopid.control.analysis import LoopFunctions
+
+    with pytest.raises(TuningError, match="step_size_s"):
+        LoopFunctions(lambda_tuning(0.5), -1.0)
+    with pytest.raises(TuningError, match="delay_steps"):
+        LoopFunctions(lambda_tuning(0.5), 1e-3, 1.5)  # type: ignore[arg-type]
+
+
+def test_docstring_examples_and_parameters():
+    """Doctests run; every parameter of every public function is documented (python-control style)."""
+    import doctest
+    import inspect
+
+    import robopid.control.analysis as analysis
+    import robopid.control.tuning as tuning
+
+    for module in (tuning, analysis):
+        assert doctest.testmod(module, raise_on_error=False).failed == 0
+        for name in module.__all__:
+            obj = getattr(module, name)
+            if inspect.isfunction(obj):
+                doc = inspect.getdoc(obj) or ""
+                for param in inspect.signature(obj).parameters:
+                    assert param in doc, f"{module.__name__}.{name}: parameter {param!r} undocumented"

@@ -25,7 +25,12 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.special import gammainc
 
-from robopid.control.tuning import PIDGains, _check_lambda, discrete_controller_tf, lambda_tuning
+from robopid.control.tuning import (
+    PIDGains,
+    _check_lambda,
+    _x_minus_one_minus_exp,
+    lambda_tuning,
+)
 from robopid.errors import TuningError
 
 __all__ = [
@@ -114,16 +119,21 @@ class LoopFunctions:
     step_size_s: float = 0.0
     delay_steps: int = 0
 
+    def __post_init__(self) -> None:
+        _check_gains(self.gains)
+        h = _check_step_or_zero(self.step_size_s)
+        object.__setattr__(self, "step_size_s", h)
+        object.__setattr__(self, "delay_steps", _check_delay(self.delay_steps, h))
+
     # -- internal: numerator/denominator factors with L = Q / P -------------------------------
     def _sampled_coefficients(self):
-        num, den = discrete_controller_tf(self.gains, self.step_size_s)
+        # numerator N(z) of discrete_controller_tf written in w = z - 1 (no cancellation for h ≪ Tf):
+        # N(1 + w) = D w² + (b kp + ki g) w + ki b h,  b = 1 - exp(-h/Tf),  g = h - Tf b
+        g = self.gains
         h = self.step_size_s
-        b = -math.expm1(-h / self.gains.Tf)  # 1 - a, den = [1, -(1 + a), a]
-        # N(z) in w = z - 1: N(1 + w) = n2 w² + n1 w + n0
-        n2 = num[0]
-        n1 = 2.0 * num[0] + num[1]
-        n0 = self.gains.ki * b * h  # = num[0] + num[1] + num[2], evaluated without cancellation
-        return h, b, (n2, n1, n0)
+        b = -math.expm1(-h / g.Tf)
+        gg = g.Tf * _x_minus_one_minus_exp(h / g.Tf)
+        return h, b, (g.kd / g.Tf, b * g.kp + g.ki * gg, g.ki * b * h)
 
     def _pq_continuous(self, s):
         g = self.gains
@@ -246,13 +256,10 @@ def loop_functions(gains: PIDGains, step_size_s: float = 0.0, delay_steps: int =
     Examples
     --------
     >>> lf = loop_functions(lambda_tuning(0.5))
-    >>> abs(lf.sensitivity(2j / 0.5)) > 1.4
-    True
+    >>> round(float(abs(lf.sensitivity(2j / 0.5))), 4)  # the peak, at ω = 2/λ
+    1.4311
     """
-    gains = _check_gains(gains)
-    h = _check_step_or_zero(step_size_s)
-    d = _check_delay(delay_steps, h)
-    return LoopFunctions(gains=gains, step_size_s=h, delay_steps=d)
+    return LoopFunctions(gains=gains, step_size_s=step_size_s, delay_steps=delay_steps)
 
 
 def _characteristic_polynomial(lf: LoopFunctions) -> np.ndarray:
@@ -274,6 +281,16 @@ def closed_loop_poles(gains: PIDGains, step_size_s: float = 0.0, delay_steps: in
 
     The sampled loop's characteristic polynomial is formed and solved in ``w = z - 1``: the
     four poles cluster near ``z = 1`` when ``h ≪ λ`` and are well resolved only there.
+    (A fourfold pole is resolved to about ``eps**(1/4)`` relative, ~1e-4, by any root finder.)
+
+    Parameters
+    ----------
+    gains : PIDGains
+        Controller gains.
+    step_size_s : float, optional
+        0: ideal loop; h > 0: loop sampled at h, s.
+    delay_steps : int, optional
+        Extra loop delay in whole steps (sampled loop).
 
     Returns
     -------
@@ -285,7 +302,21 @@ def closed_loop_poles(gains: PIDGains, step_size_s: float = 0.0, delay_steps: in
 
 
 def is_closed_loop_stable(gains: PIDGains, step_size_s: float = 0.0, delay_steps: int = 0) -> bool:
-    """True when every closed-loop pole is in the open left half plane (or unit disc)."""
+    """True when every closed-loop pole is in the open left half plane (or open unit disc).
+
+    Parameters
+    ----------
+    gains : PIDGains
+        Controller gains.
+    step_size_s : float, optional
+        0: ideal loop; h > 0: loop sampled at h, s.
+    delay_steps : int, optional
+        Extra loop delay in whole steps (sampled loop).
+
+    Returns
+    -------
+    bool
+    """
     lf = loop_functions(gains, step_size_s, delay_steps)
     roots = np.roots(_characteristic_polynomial(lf))
     if lf.step_size_s == 0.0:
@@ -364,7 +395,22 @@ def _peak(lf: LoopFunctions, name: str, limit_at_infinity: float | None) -> Peak
 
 
 def sensitivity_peak(gains: PIDGains, step_size_s: float = 0.0, delay_steps: int = 0) -> Peak:
-    """Ms and the frequency where it occurs (see :func:`max_sensitivity`)."""
+    """Ms and the frequency where it occurs (see :func:`max_sensitivity`).
+
+    Parameters
+    ----------
+    gains : PIDGains
+        Controller gains.
+    step_size_s : float, optional
+        0: ideal loop; h > 0: loop sampled at h, s.
+    delay_steps : int, optional
+        Extra loop delay in whole steps (sampled loop).
+
+    Returns
+    -------
+    Peak
+        ``value`` (Ms, ``inf`` if unstable) and ``omega`` (rad/s).
+    """
     lf = loop_functions(gains, step_size_s, delay_steps)
     if not is_closed_loop_stable(gains, lf.step_size_s, lf.delay_steps):
         return Peak(math.inf, math.nan)
@@ -453,6 +499,11 @@ def _char_den(lam: float) -> np.ndarray:
 def reference_transfer_function(lam: float) -> tuple[np.ndarray, np.ndarray]:
     """``q / q_ref = (λ s / 4 + 1) / (λ s + 1)⁴`` of the ideal λ-tuned loop (set point via the integral).
 
+    Parameters
+    ----------
+    lam : float
+        Closed-loop time constant λ, s.
+
     Returns
     -------
     num, den : ndarray
@@ -464,6 +515,11 @@ def reference_transfer_function(lam: float) -> tuple[np.ndarray, np.ndarray]:
 
 def load_disturbance_transfer_function(lam: float) -> tuple[np.ndarray, np.ndarray]:
     """``q / d = λ³ s (λ s + 4) / (λ s + 1)⁴`` (eq 16 = eq 23 with k_u = 1), d in rad/s².
+
+    Parameters
+    ----------
+    lam : float
+        Closed-loop time constant λ, s.
 
     Returns
     -------
@@ -487,6 +543,16 @@ def _normalised_time(lam, t, t_step):
         raise TuningError("t must contain finite times in s, got a non-finite value")
     tau = np.maximum(t - t0, 0.0) / lam
     return lam, tau
+
+
+def _check_amplitude(amplitude) -> float:
+    try:
+        value = float(amplitude)
+    except (TypeError, ValueError):
+        raise TuningError(f"amplitude must be a finite number, got {amplitude!r}") from None
+    if not math.isfinite(value):
+        raise TuningError(f"amplitude must be a finite number, got {amplitude!r}")
+    return value
 
 
 def reference_step_response(
@@ -524,6 +590,7 @@ def reference_step_response(
         Same shape as ``t``.
     """
     lam, tau = _normalised_time(lam, t, t_step)
+    amplitude = _check_amplitude(amplitude)
     if derivative:
         return amplitude * np.exp(-tau) * tau**2 * (1.0 + tau) / (8.0 * lam)
     return amplitude * (gammainc(4.0, tau) + tau**3 * np.exp(-tau) / 24.0)
@@ -562,6 +629,7 @@ def load_disturbance_step_response(
         Same shape as ``t``.
     """
     lam, tau = _normalised_time(lam, t, t_step)
+    amplitude = _check_amplitude(amplitude)
     if derivative:
         return amplitude * lam * np.exp(-tau) * tau * (2.0 + 2.0 * tau - tau**2) / 2.0
     return amplitude * lam**2 * np.exp(-tau) * tau**2 * (1.0 + tau) / 2.0

@@ -237,6 +237,8 @@ def discrete_controller_ss(gains: PIDGains, step_size_s: float) -> DiscreteContr
     D = gains.kd / Tf
     Cu = np.array([D - gains.kp, gains.ki])
     Du = np.array([0.0, -D])
+    for m in (A, B, Cu, Du):
+        m.setflags(write=False)
     return DiscreteController(A=A, B=B, Cu=Cu, Du=Du, step_size_s=h)
 
 
@@ -260,6 +262,13 @@ def discrete_controller_tf(gains: PIDGains, step_size_s: float) -> tuple[np.ndar
     -------
     num, den : ndarray, shape (3,)
         Coefficients in descending powers of z (``den = [1, -(1 + a), a]``).
+
+    Notes
+    -----
+    For ``h ≪ Tf`` the numerator coefficients nearly cancel (``num.sum() = ki h (1 - a)`` while
+    each is of order ``kd/Tf``); to evaluate ``C_d`` near ``z = 1`` accurately, write it in
+    ``w = z - 1``: ``N(1 + w) = D w² + (b kp + ki g) w + ki b h`` (as
+    :class:`robopid.control.analysis.LoopFunctions` does).
     """
     h = _check_step(step_size_s)
     Tf = gains.Tf

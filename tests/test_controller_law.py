@@ -294,6 +294,27 @@ def test_one_step_equals_fine_euler_of_continuous_law():
         np.testing.assert_allclose(pid.z, sol.y[n:, -1], atol=1e-11)
 
 
+def test_one_step_equals_matrix_exponential():
+    """x = [q_f, z, q, q_ref] with held inputs is x' = M x: the step is expm(M h) x, for h from
+    1e-9 s (no cancellation in 1 − a) to 100 Tf."""
+    from scipy.linalg import expm
+
+    gains = lambda_tuning(0.2)
+    Tf = gains.Tf
+    M = np.array([[-1 / Tf, 0, 1 / Tf, 0], [-1, 0, 0, 1], [0, 0, 0, 0], [0, 0, 0, 0]], dtype=float)
+    rng = np.random.default_rng(8)
+    for h in (1e-9, 1e-6, 1e-3, 0.05, 5.0):
+        x0 = rng.normal(size=(4, 5))
+        pid = LambdaPID(gains, 5)
+        pid.set_state({"q_f": x0[0].tolist(), "z": x0[1].tolist()})
+        pid.advance(x0[2], x0[3], h)
+        x1 = expm(M * h) @ x0
+        np.testing.assert_allclose(pid.q_f, x1[0], rtol=1e-12, atol=1e-14, err_msg=f"h = {h}")
+        # the increment of z is what matters (z itself is O(1)): compare increments relatively
+        dz_ref = x1[1] - x0[1]
+        np.testing.assert_allclose(pid.z - x0[1], dz_ref, rtol=1e-6, atol=1e-13 * max(h, 1e-3), err_msg=f"h = {h}")
+
+
 def test_variable_steps_match_piecewise_integration_and_compose():
     gains = lambda_tuning(0.2)
     rng = np.random.default_rng(4)
@@ -619,7 +640,9 @@ def test_state_round_trip_bitwise(mode, ts):
     assert json.dumps(b.get_state(), allow_nan=False) == text
     for _ in range(50):
         q, qd = rng.normal(size=2), rng.normal(size=2)
+        before = a.get_state()
         ta, ua = a.output(q, qd, [1.0, -1.0])
+        assert a.get_state() == before  # output() is pure
         tb, ub = b.output(q, qd, [1.0, -1.0])
         assert ta.tobytes() == tb.tobytes() and ua.tobytes() == ub.tobytes()
         a.advance(q, qd, [1.0, -1.0], 0.003)
@@ -654,6 +677,14 @@ def test_errors():
 
     with pytest.raises(ControllerError, match="λ"):
         LambdaPID(BadLam(), 2)
+
+    class NoIntegral:
+        kp, ki, kd, Tf = 1.0, 0.0, 1.0, 0.1
+
+    with pytest.raises(ControllerError, match=r"gains.ki must be a finite number > 0, got 0.0"):
+        LambdaPID(NoIntegral(), 2)
+    with pytest.raises(ControllerError, match="number of joints"):
+        LambdaPID(lambda_tuning(0.5), 0)
     with pytest.raises(RobopidError, match="λ"):  # tuning's own error
         lambda_tuning(0.0)
     with pytest.raises(ControllerError, match="tau_max\\[2\\]"):

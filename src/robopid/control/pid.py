@@ -46,8 +46,8 @@ def check_gains(gains: Any) -> tuple[float, float, float, float]:
     Raises
     ------
     ControllerError
-        If λ (``gains.lam``, when present and not nan) is ≤ 0, or a gain is not finite, or
-        ``kp, ki, kd, Tf`` are not all > 0 (the bumpless start needs ki > 0, the filter Tf > 0).
+        If λ (``gains.lam``, when present and not nan) is ≤ 0, a gain is not finite, kp or kd
+        is negative, or ki or Tf is not > 0 (the bumpless start needs ki > 0, the filter Tf > 0).
     """
     lam = getattr(gains, "lam", float("nan"))
     try:
@@ -64,8 +64,10 @@ def check_gains(gains: Any) -> tuple[float, float, float, float]:
             value = float(getattr(gains, name))
         except (TypeError, ValueError):
             raise ControllerError(f"gains.{name} must be a number, got {getattr(gains, name)!r}") from None
-        if not (math.isfinite(value) and value > 0.0):
-            raise ControllerError(f"gains.{name} must be a positive finite number, got {value!r}")
+        positive = name in ("ki", "Tf")  # the bumpless start divides by ki, the filter by Tf
+        if not math.isfinite(value) or value < 0.0 or (positive and value == 0.0):
+            expected = "> 0" if positive else "≥ 0"
+            raise ControllerError(f"gains.{name} must be a finite number {expected}, got {value!r}")
         values.append(value)
     return values[0], values[1], values[2], values[3]
 

@@ -142,3 +142,16 @@ def test_subprocess(tmp_path):
     )
     assert bad.returncode == 2 and bad.stdout == ""
     assert len(bad.stderr.strip().splitlines()) == 1 and "--lambda" in bad.stderr
+
+
+def test_unstable_sampled_loop_reports_null_ms(capsys):
+    """h/λ = 1 is beyond the sampled loop's stability limit (h/λ ≈ 0.536): Ms is null in JSON."""
+    lam, h = 1e-3, 1e-3
+    kd, kp, ki, Tf = 1.5 / lam, 1 / lam**2, 0.25 / lam**3, lam / 4
+    Cz = control.c2d(control.tf([kd, kp, ki], [Tf, 1.0, 0.0]), h, method="zoh")
+    Gz = control.c2d(control.tf([1.0], [1.0, 0.0, 0.0]), h, method="zoh")
+    assert np.max(np.abs(control.feedback(Cz * Gz, 1).poles())) > 1.0
+    code, out, _ = run_main(capsys, "tune", "--lambda", str(lam), "--step", str(h), "--json")
+    assert code == 0 and json.loads(out)["Ms"] is None
+    code, out, _ = run_main(capsys, "tune", "--lambda", str(lam), "--step", str(h))
+    assert code == 0 and "unstable" in out

@@ -748,6 +748,11 @@ def test_with_project_robot_torque_and_bumpless_start():
         ctrl.advance(q, qd, np.ones(3), 0.01)
         tau, u = ctrl.output(q, qd, np.ones(3))
         np.testing.assert_allclose(tau, robot.inverse_dynamics(q, qd, u), rtol=1e-10, atol=1e-10)
+    f = np.array([1.1, 0.8, 1.3])
+    wrong = ComputedTorqueController(robot, lambda_tuning(0.5), nominal_mass_factor=f)
+    wrong.reset(q0, np.zeros(3), q0)
+    tau, u = wrong.output(q0, np.zeros(3), q0)
+    np.testing.assert_allclose(tau, -robot.with_mass_factors(f).gravity(q0), rtol=1e-12)
 
 
 def test_with_project_robot_exact_model_is_linear():

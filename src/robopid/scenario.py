@@ -49,6 +49,10 @@ __all__ = [
     "parse_scenario",
     "resolve_scenario",
     "STIMULUS_FIELDS",
+    "RunReport",
+    "build_system",
+    "run_scenario",
+    "run_command",
 ]
 
 Value = float | int | bool | str
@@ -1024,3 +1028,417 @@ def resolve_scenario(scenario: Scenario) -> ResolvedScenario:
     if ck.problems:
         raise ScenarioError(ck.problems)
     return resolved
+
+
+# ---------------------------------------------------------------------------------------
+# running a scenario
+
+
+@dataclass(frozen=True)
+class RunReport:
+    """What `run_scenario` wrote and found.
+
+    ``failures`` maps a failed variant's label to its error message; ``metrics`` holds
+    `robopid.metrics.MetricsRow` for the variants that completed.
+    """
+
+    out_dir: Path
+    results_csv: Path | None
+    summary_md: Path
+    figures: tuple[Path, ...]
+    metrics: tuple
+    completed: tuple[str, ...]
+    failures: Mapping[str, str]
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every variant completed, 1 otherwise."""
+        return 1 if self.failures else 0
+
+
+def _signal(stim: StimulusSpec):
+    from robopid.cosim import stimuli as st
+
+    f = stim.fields
+    if stim.kind == "constant":
+        return st.Constant(float(f["value"]))
+    if stim.kind == "step":
+        return st.Step(time_s=float(f["time"]), before=float(f["before"]), after=float(f["after"]))
+    if stim.kind == "ramp":
+        return st.Ramp(slope=float(f["slope"]), start_s=float(f["start_time"]), offset=float(f["offset"]),
+                       stop_s=float(f["stop_time"]))
+    if stim.kind == "sine":
+        return st.Sine(amplitude=float(f["amplitude"]), frequency_hz=float(f["frequency_hz"]),
+                       phase_rad=float(f["phase"]), offset=float(f["offset"]))
+    if stim.kind == "table":
+        return st.Table(tuple(f["times"]), tuple(f["values"]), f["interpolation"], source=stim.key or stim.target)
+    filt = None if f["filter"] == "none" else f["filter"]
+    return st.GaussianNoise(std=float(f["std"]), cutoff_hz=None if f["cutoff_hz"] is None else float(f["cutoff_hz"]),
+                            seed=int(f["seed"]), filter=filt, order=int(f["order"]), mean=float(f["mean"]))
+
+
+def build_system(resolved: ResolvedScenario, label: str):
+    """The master's ``(System, Experiment)`` for the variant ``label`` of a resolved scenario."""
+    from robopid.cosim.algorithm import CouplingScheme
+    from robopid.cosim.connections import Connection
+    from robopid.cosim.master import Component, Experiment, System
+
+    sc = resolved.scenario
+    components = []
+    for name, comp in sc.components.items():
+        values = resolved.parameters[label][name]
+        variables = resolved.variables[name]
+        params = {k: v for k, v in values.items() if variables[k].causality == "parameter"}
+        starts = {k: v for k, v in values.items() if variables[k].causality != "parameter"}
+        components.append(Component(name, comp.fmu, params, starts, comp.step_multiple))
+    connections = [Connection.between(c.source, c.target, c.gain, c.offset) for c in resolved.connections]
+    stimuli = [(s.target, _signal(s)) for s in resolved.stimuli]
+    scheme = CouplingScheme.JACOBI if sc.experiment.algorithm == "jacobi" else CouplingScheme.GAUSS_SEIDEL
+    experiment = Experiment(sc.experiment.start, sc.experiment.stop, sc.experiment.step, scheme)
+    return System(components, connections, stimuli), experiment
+
+
+def _variant_worker(conn, system, experiment, record, every) -> None:  # pragma: no cover - runs in a child
+    """Child process: simulate one variant, send progress and the Results (or the error) through ``conn``."""
+    try:
+        from robopid.cosim.master import simulate
+
+        def progress(k, n):
+            conn.send(("progress", k, n))
+
+        results = simulate(system, experiment, record=record, record_every=every, progress=progress)
+        conn.send(("done", results))
+    except Exception as exc:
+        conn.send(("error", type(exc).__name__, str(exc), getattr(exc, "time_s", None),
+                   getattr(exc, "partial_results", None)))
+    finally:
+        conn.close()
+
+
+class VariantFailed(RobopidError):
+    """A variant's simulation failed (in a child process); ``time_s`` when the master knew it."""
+
+    def __init__(self, kind: str, message: str, time_s: float | None = None):
+        self.kind = kind
+        self.time_s = time_s
+        super().__init__(f"{kind}: {message}")
+
+
+def _simulate_isolated(system, experiment, record, every, progress):
+    """Run `simulate` in a fresh (spawned) process; a crash of an FMU cannot take the caller down."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_variant_worker, args=(child, system, experiment, record, every), daemon=True)
+    proc.start()
+    child.close()
+    try:
+        while True:
+            try:
+                msg = parent.recv()
+            except EOFError:
+                proc.join()
+                raise VariantFailed("ProcessDied", f"the simulation process exited with code {proc.exitcode} "
+                                    "without a result (FMU crash?)") from None
+            if msg[0] == "progress":
+                if progress is not None:
+                    progress(msg[1], msg[2])
+            elif msg[0] == "done":
+                return msg[1]
+            else:
+                raise VariantFailed(msg[1], msg[2], msg[3])
+    finally:
+        parent.close()
+        proc.join(timeout=30)
+        if proc.is_alive():  # pragma: no cover
+            proc.kill()
+            proc.join()
+
+
+def _columns(runs) -> dict:
+    """``[(label, Results)]`` -> results.csv-like columns ``variant``, ``time``, names."""
+    import numpy as np
+
+    names = runs[0][1].names
+    cols: dict = {"variant": np.concatenate([np.full(len(r.time), lab, dtype=object) for lab, r in runs]).astype(str),
+                  "time": np.concatenate([r.time for _, r in runs])}
+    for n in names:
+        cols[n] = np.concatenate([r[n] for _, r in runs])
+    return cols
+
+
+def _tuning_lines(resolved: ResolvedScenario) -> list[str]:
+    """Gains, Ms and Mn for every distinct controller λ of the variants (markdown lines)."""
+    lambdas: dict[float, list[str]] = {}
+    for label, comps in resolved.parameters.items():
+        for name, values in comps.items():
+            if "lambda" in values and _is_number(values["lambda"]):
+                lambdas.setdefault(float(values["lambda"]), []).append(label)
+    if not lambdas:
+        return []
+    try:
+        from robopid.control.analysis import max_sensitivity, noise_sensitivity
+        from robopid.control.tuning import lambda_tuning
+    except ImportError as exc:  # pragma: no cover - the control package is part of robopid
+        return [f"(controller gains unavailable: {exc})"]
+    h = resolved.scenario.experiment.step
+    lines = ["| λ (s) | kp (1/s²) | ki (1/s³) | kd (1/s) | Tf (s) | Ms ideal | Ms sampled at h | Mn = kd/Tf (1/s²) "
+             "| variants |", "|---|---|---|---|---|---|---|---|---|"]
+    for lam, labels in sorted(lambdas.items(), reverse=True):
+        try:
+            g = lambda_tuning(lam)
+            ms0, msh, mn = max_sensitivity(g), max_sensitivity(g, h), noise_sensitivity(g)
+        except RobopidError as exc:
+            lines.append(f"| {lam:g} | {exc} | | | | | | | {', '.join(labels)} |")
+            continue
+        lines.append(f"| {lam:g} | {g.kp:.6g} | {g.ki:.6g} | {g.kd:.6g} | {g.Tf:.6g} | {ms0:.4f} | {msh:.4f} "
+                     f"| {mn:.6g} | {', '.join(labels)} |")
+    lines.append("")
+    lines.append(f"Ms sampled: the loop sampled at the communication step h = {h:g} s (ZOH).")
+    return lines
+
+
+def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path) -> str:
+    from robopid.metrics import format_metrics_markdown
+
+    sc = resolved.scenario
+    ex = sc.experiment
+    lines = [f"# {sc.name}", ""]
+    if sc.info.description:
+        lines += [sc.info.description, ""]
+    lines += [f"Scenario file: `{sc.path}`", "",
+              f"Experiment: t = {ex.start:g} … {ex.stop:g} s, step h = {ex.step:g} s, {ex.algorithm}, "
+              f"recorded every {sc.record.every} step(s).", ""]
+    lines += ["## Components", ""]
+    for name, comp in sc.components.items():
+        vals = ", ".join(f"{k} = {v!r}" for k, v in {**comp.parameters, **comp.start}.items()) or "defaults"
+        lines.append(f"- `{name}`: `{comp.fmu.name}` (step multiple {comp.step_multiple}); {vals}")
+    lines += ["", "## Stimuli", ""]
+    for s in resolved.stimuli:
+        lines.append(f"- `{s.target}`: {s.kind} " + ", ".join(f"{k} = {v!r}" for k, v in s.fields.items()))
+    lines += ["", "## Variants", ""]
+    for v in sc.variants:
+        status = "completed" if v.label in completed else f"**FAILED**: {failures.get(v.label, 'not run')}"
+        ov = ", ".join(f"{k} = {val!r}" for k, val in v.overrides.items()) or "no overrides"
+        lines.append(f"- `{v.label}`: {ov} — {status}")
+    tuning = _tuning_lines(resolved)
+    if tuning:
+        lines += ["", "## Controller tuning (eq 25), Ms (eq 27), Mn (eq 26)", ""] + tuning
+    lines += ["", "## Metrics", ""]
+    m = sc.metrics
+    if rows:
+        lines.append(f"Signal `{m.signal}[i]`, torque `{m.torque}[i]`, band ±{100 * m.tolerance:g} % of the step"
+                     + (f", disturbance at t = {m.disturbance_time:g} s" if m.disturbance_time is not None else "")
+                     + ". Times in s, errors and peaks in the signal's unit (rad), IAE in rad·s, torque in N·m; "
+                       "'not reached': not within the band by the end of the window.")
+        lines += ["", format_metrics_markdown(rows)]
+    else:
+        lines.append("No metrics (no completed variant, or no reference values).")
+    for label, msg in failures.items():
+        if label.startswith("metrics:"):
+            lines.append(f"- {label}: {msg}")
+    if figures:
+        lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
+    run_failures = {k: v for k, v in failures.items() if not k.startswith("metrics:")}
+    if run_failures:
+        lines += ["", "## Failures", ""] + [f"- `{k}`: {v}" for k, v in run_failures.items()]
+    return "\n".join(lines) + "\n"
+
+
+def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False, isolate: bool = True) -> RunReport:
+    """Run every variant of a scenario and write ``results.csv``, ``summary.md`` and figures.
+
+    Parameters
+    ----------
+    scenario : Scenario or str or Path
+        A parsed scenario or the path of a scenario file.
+    out_dir : str or Path
+        Output directory (created).
+    progress : bool
+        Show tqdm progress bars (variants, and steps of the running variant) on stderr.
+    resume : bool
+        Keep the variants already in ``out_dir/results.csv`` from a previous run of the
+        *same* scenario file (checked by its SHA-256) and run only the others.
+    isolate : bool
+        Simulate each variant in its own spawned process (default): an FMU that crashes or
+        cannot be instantiated twice in one process cannot affect the other variants.
+
+    Returns
+    -------
+    RunReport
+        Paths written, metrics rows and failures.  A variant that fails does not stop the
+        others: they complete and are written, the failure is listed in ``summary.md`` and
+        ``RunReport.exit_code`` is 1.
+
+    Raises
+    ------
+    ScenarioError
+        Before anything runs, for any problem of the scenario or its FMUs.
+    """
+    import hashlib
+
+    from robopid.cosim.recorders import read_results_csv, write_results_csv
+    from robopid.metrics import MetricsError, metrics_table
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    resolved = resolve_scenario(scenario)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results_path = out_dir / "results.csv"
+    stamp_path = out_dir / ".scenario.sha256"
+    try:
+        digest = hashlib.sha256(scenario.path.read_bytes()).hexdigest()
+    except OSError:
+        digest = ""
+    done: dict = {}
+    if resume and results_path.is_file():
+        old = stamp_path.read_text().strip() if stamp_path.is_file() else ""
+        if old != digest:
+            raise ScenarioError([Problem(str(scenario.path), "", f"cannot resume in {out_dir}: its results.csv "
+                                         "comes from another version of this scenario (or none); run without "
+                                         "--resume")])
+        done = read_results_csv(results_path)
+    stamp_path.write_text(digest + "\n")
+    labels = [v.label for v in scenario.variants]
+    failures: dict[str, str] = {}
+    runs: dict = {lab: done[lab] for lab in labels if lab in done}
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(labels), desc=scenario.name, unit="variant", initial=len(runs))
+    try:
+        for label in labels:
+            if label in runs:
+                continue
+            if bar is not None:
+                bar.set_postfix_str(label)
+            step_bar = None
+            callback = None
+            if progress:
+                from tqdm import tqdm
+
+                step_bar = tqdm(total=1, desc=f"  {label}", unit="step", leave=False)
+
+                def callback(k, n, _b=step_bar):
+                    _b.total = n
+                    _b.update(k - _b.n)
+            try:
+                system, experiment = build_system(resolved, label)
+                if isolate:
+                    runs[label] = _simulate_isolated(system, experiment, list(resolved.record),
+                                                     scenario.record.every, callback)
+                else:
+                    from robopid.cosim.master import simulate
+
+                    runs[label] = simulate(system, experiment, record=list(resolved.record),
+                                           record_every=scenario.record.every, progress=callback)
+            except Exception as exc:  # a failing variant must not lose the others
+                time_s = getattr(exc, "time_s", None)
+                where = f" at t = {time_s:.6g} s" if time_s is not None else ""
+                kind = exc.kind if isinstance(exc, VariantFailed) else type(exc).__name__
+                message = str(exc).split(": ", 1)[1] if isinstance(exc, VariantFailed) else str(exc)
+                failures[label] = f"{kind}{where}: {message}"
+            finally:
+                if step_bar is not None:
+                    step_bar.close()
+            if bar is not None:
+                bar.update(1)
+            ordered = [(lab, runs[lab]) for lab in labels if lab in runs]
+            if ordered:
+                write_results_csv(results_path, ordered)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    ordered = [(lab, runs[lab]) for lab in labels if lab in runs]
+    rows: list = []
+    figures: list[Path] = []
+    m = scenario.metrics
+    if ordered:
+        cols = _columns(ordered)
+        if m.reference is not None:
+            for lab, res in ordered:
+                try:
+                    rows += metrics_table(_columns([(lab, res)]), m.reference, joints=m.joints,
+                                          disturbance_time=m.disturbance_time, signal=m.signal,
+                                          torque=m.torque if any(n.startswith(m.torque + "[") for n in res.names)
+                                          else None, tolerance=m.tolerance)
+                except MetricsError as exc:
+                    failures[f"metrics: {lab}"] = str(exc)
+        from robopid.plots import plot_joint_responses, plot_torques
+
+        fig = scenario.figures
+        title = fig.title or scenario.name
+        try:
+            if fig.responses:
+                p = out_dir / "responses.png"
+                plot_joint_responses(cols, p, joints=m.joints, reference=m.reference,
+                                     disturbance_time=m.disturbance_time, title=title, prefix=m.signal, dpi=fig.dpi)
+                figures.append(p)
+            if fig.torques and any(n.startswith(m.torque + "[") for n in ordered[0][1].names):
+                p = out_dir / "torques.png"
+                plot_torques(cols, p, joints=m.joints, disturbance_time=m.disturbance_time, title=title,
+                             prefix=m.torque, dpi=fig.dpi)
+                figures.append(p)
+        except MetricsError as exc:
+            failures["metrics: figures"] = str(exc)
+    summary = out_dir / "summary.md"
+    summary.write_text(_summary(resolved, rows, failures, [lab for lab, _ in ordered], figures, out_dir),
+                       encoding="utf-8")
+    return RunReport(
+        out_dir=out_dir,
+        results_csv=results_path if ordered else None,
+        summary_md=summary,
+        figures=tuple(figures),
+        metrics=tuple(rows),
+        completed=tuple(lab for lab, _ in ordered),
+        failures=_frozen(failures),
+    )
+
+
+def run_command(argv: Sequence[str] | None = None) -> int:
+    """``robopid run SCENARIO.toml [--out DIR] [--resume] [--no-progress]``; returns the exit code.
+
+    Prints the metrics table; 0 when every variant completed, 1 when one failed,
+    2 for an invalid scenario (all problems printed to stderr).
+    """
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="robopid run", description="Run a scenario file.")
+    configure_run_parser(parser)
+    args = parser.parse_args(argv)
+    return run_from_args(args)
+
+
+def configure_run_parser(parser) -> None:
+    """Declare the options of ``robopid run`` on an argparse parser."""
+    parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (docs/scenario-format.md)")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="output directory (default: results/<scenario name>)")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the variants already in DIR/results.csv and run only the others")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+
+
+def run_from_args(args) -> int:
+    """Implementation of ``robopid run`` for parsed arguments (see `configure_run_parser`)."""
+    from robopid.metrics import format_metrics_markdown
+
+    try:
+        scenario = load_scenario(args.scenario)
+        out = Path(args.out) if args.out else Path("results") / scenario.name
+        report = run_scenario(scenario, out, progress=args.progress, resume=args.resume)
+    except ScenarioError as exc:
+        print(f"robopid run: {exc}", file=sys.stderr)
+        return 2
+    if report.metrics:
+        print(format_metrics_markdown(report.metrics), end="")
+    for label, message in report.failures.items():
+        print(f"robopid run: variant {label!r} failed: {message}", file=sys.stderr)
+    print(f"wrote {report.summary_md}" + (f", {report.results_csv}" if report.results_csv else "")
+          + "".join(f", {p}" for p in report.figures))
+    return report.exit_code

@@ -149,6 +149,23 @@ def test_multi_rate_holds_inputs_and_outputs(integrator, gain):
     np.testing.assert_array_equal(r["slow.steps"], [0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 4])
 
 
+def test_multi_rate_component_holds_inputs_fed_by_a_fast_one(integrator, gain):
+    # fast integrator x = t (u = 1) feeds a gain that communicates every 2 base steps.
+    h, n = 0.1, 6
+    system = System(
+        [Component("clock", integrator), Component("slowgain", gain, parameters={"k": 3.0}, step_multiple=2)],
+        [Connection.between("clock.x", "slowgain.u", gain=1.0)],
+        stimuli={"clock.u": Constant(1.0)},
+    )
+    for scheme in (GS, JACOBI):
+        r = simulate(system, Experiment(0.0, n * h, h, scheme), record=["clock.x", "slowgain.u", "slowgain.y"])
+        held = h * np.array([0, 0, 2, 2, 4, 4, 6])  # the input is set at k = 0, 2, 4 and at the end
+        np.testing.assert_allclose(r["clock.x"], h * np.arange(n + 1), rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(r["slowgain.u"], held, rtol=1e-13, atol=1e-15)
+        if scheme is GS:  # feedthrough output re-evaluated at its communication points
+            np.testing.assert_allclose(r["slowgain.y"], 3.0 * held, rtol=1e-13, atol=1e-15)
+
+
 def test_algebraic_loop_is_reported_with_both_gains(gain):
     system = System(
         [Component("ga", gain), Component("gb", gain)],

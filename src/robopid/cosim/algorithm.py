@@ -198,17 +198,37 @@ def _vr_array(vrs: Sequence[int]):
 
 
 class _InputGroup:
-    """Inputs of one component set by one fmi2SetReal call: values = take(src) * gain + bias[k]."""
+    """Inputs of one component set by one fmi2SetReal call: ``take(values, src) * gain + bias[k]``.
 
-    def __init__(self, vrs, src, gain, bias, buffer, offset_items):
+    When the sources are consecutive output slots, with unit gain and no bias, the call reads
+    straight from the master's value buffer (``direct``: no copy at all).
+    """
+
+    def __init__(self, vrs, src, gain, bias, buffer, offset_items, value_buffer, values, allow_direct=True):
         n = len(vrs)
         self.n = n
         self.vr = _vr_array(vrs)
         self.src = np.asarray(src, dtype=np.intp)
         self.gain = None if np.all(np.asarray(gain) == 1.0) else np.asarray(gain, dtype=float)
         self.bias = bias  # (N+1, n) array or None (all zero)
-        self.ptr = ctypes.cast(ctypes.byref(buffer, 8 * offset_items), ctypes.POINTER(ctypes.c_double))
-        self.values = np.frombuffer(buffer, dtype=np.float64, count=n, offset=8 * offset_items) if n else np.empty(0)
+        zero_slot = len(values) - 1
+        self.direct = (  # (not for a multi-rate component: its inputs must keep their value)
+            allow_direct
+            and n > 0
+            and self.gain is None
+            and bias is None
+            and bool(np.all(self.src != zero_slot))
+            and bool(np.all(np.diff(self.src) == 1))
+        )
+        if self.direct:
+            first = int(self.src[0])
+            self.ptr = ctypes.cast(ctypes.byref(value_buffer, 8 * first), ctypes.POINTER(ctypes.c_double))
+            self.values = values[first : first + n]
+        else:
+            self.ptr = ctypes.cast(ctypes.byref(buffer, 8 * offset_items), ctypes.POINTER(ctypes.c_double))
+            self.values = (
+                np.frombuffer(buffer, dtype=np.float64, count=n, offset=8 * offset_items) if n else np.empty(0)
+            )
 
 
 class _Unit:
@@ -310,7 +330,7 @@ class FixedStepAlgorithm:
             if var not in driven[comp]:
                 driven[comp].append(var)
         grid_len = self.n_steps + 1
-        self.input_position: dict[str, tuple[int, int]] = {}  # "c.u" -> (unit index, position)
+        self.input_view: dict[str, tuple[np.ndarray, int]] = {}  # "c.u" -> (values set, position)
         for unit in self.units:
             variables = unit.instance.description.variables
             names_in = driven[unit.name]
@@ -318,9 +338,6 @@ class FixedStepAlgorithm:
             other_in = [i for i in names_in if i not in unit.ft_inputs]
             ordered = ft_in + other_in
             unit.in_buffer = (ctypes.c_double * max(len(ordered), 1))()
-            unit.in_values = np.frombuffer(unit.in_buffer, dtype=np.float64, count=len(ordered))
-            for pos, name in enumerate(ordered):
-                self.input_position[f"{unit.name}.{name}"] = (unit.index, pos)
             groups = []
             for names_g, offset_items in ((ft_in, 0), (other_in, len(ft_in)), (ordered, 0)):
                 vrs, src, gain = [], [], []
@@ -342,8 +359,25 @@ class FixedStepAlgorithm:
                     if extra is not None:
                         bias[:, j] += extra
                         has_bias = True
-                groups.append(_InputGroup(vrs, src, gain, bias if has_bias else None, unit.in_buffer, offset_items))
+                groups.append(
+                    _InputGroup(vrs, src, gain, bias if has_bias else None, unit.in_buffer, offset_items,
+                                self._buffer, self.values, allow_direct=unit.m == 1)
+                )
             unit.in_ft, unit.in_other, unit.in_all = groups
+            used = [unit.in_all] if self.scheme is CouplingScheme.JACOBI else [unit.in_ft, unit.in_other]
+            names_by_group = [ordered] if self.scheme is CouplingScheme.JACOBI else [ft_in, other_in]
+            for group, group_names in zip(used, names_by_group):
+                for pos, name in enumerate(group_names):
+                    self.input_view[f"{unit.name}.{name}"] = (group.values, pos)
+            unit.handle = unit.instance.handle
+            unit.get_real = unit.instance.get_real
+            unit.set_real = unit.instance.set_real
+            unit.do_step = unit.instance.do_step
+            unit.size = self.step_size_s * unit.m
+        self._readers_nonft = [u for u in self.units if u.n_nonft]
+        self._readers_all = [u for u in self.units if u.n_nonft + u.n_ft]
+        self._setters_other = [u for u in self.units if u.in_other.n]
+        self._setters_all = [u for u in self.units if u.in_all.n]
 
     # -----------------------------------------------------------------------------------------
 
@@ -352,54 +386,51 @@ class FixedStepAlgorithm:
         raise CosimError(unit.name, function, time_s, status, list(unit.instance.log_messages))
 
     def _set(self, unit: _Unit, group: _InputGroup, k: int, t: float) -> None:
-        if group.n == 0:
-            return
-        vals = group.values
-        np.take(self.values, group.src, out=vals)
-        if group.gain is not None:
-            vals *= group.gain
-        if group.bias is not None:
-            vals += group.bias[k]
-        status = unit.instance.set_real(unit.instance.handle, group.vr, group.n, group.ptr)
+        if not group.direct:
+            vals = group.values
+            self.values.take(group.src, out=vals)
+            if group.gain is not None:
+                vals *= group.gain
+            if group.bias is not None:
+                vals += group.bias[k]
+        status = unit.set_real(unit.handle, group.vr, group.n, group.ptr)
         if status > 1:
             self._fail(unit, "fmi2SetReal", status, t)
-
-    def _get(self, unit: _Unit, vr, n: int, ptr, t: float) -> None:
-        if n == 0:
-            return
-        status = unit.instance.get_real(unit.instance.handle, vr, n, ptr)
-        if status > 1:
-            self._fail(unit, "fmi2GetReal", status, t)
 
     def update_gauss_seidel(self, k: int, order: Sequence[_Unit] | None = None) -> None:
         """Phases 1-3 of Gauss-Seidel at step ``k`` for the components communicating at ``k``.
 
         (At the final point ``k = N`` every component communicates: its last step ended there.)
         """
-        t = self.start_s + k * self.step_size_s
         order = self._order_units if order is None else order
         last = k == self.n_steps
-        for unit in self.units:
+        for unit in self._readers_nonft:
             if k % unit.m == 0 or last:
-                self._get(unit, unit.out_vr_nonft, unit.n_nonft, unit.out_ptr_nonft, t)
+                status = unit.get_real(unit.handle, unit.out_vr_nonft, unit.n_nonft, unit.out_ptr_nonft)
+                if status > 1:
+                    self._fail(unit, "fmi2GetReal", status, self.start_s + k * self.step_size_s)
         for unit in order:
             if k % unit.m == 0 or last:
-                self._set(unit, unit.in_ft, k, t)
-                self._get(unit, unit.out_vr_ft, unit.n_ft, unit.out_ptr_ft, t)
-        for unit in self.units:
+                if unit.in_ft.n:
+                    self._set(unit, unit.in_ft, k, self.start_s + k * self.step_size_s)
+                status = unit.get_real(unit.handle, unit.out_vr_ft, unit.n_ft, unit.out_ptr_ft)
+                if status > 1:
+                    self._fail(unit, "fmi2GetReal", status, self.start_s + k * self.step_size_s)
+        for unit in self._setters_other:
             if k % unit.m == 0 or last:
-                self._set(unit, unit.in_other, k, t)
+                self._set(unit, unit.in_other, k, self.start_s + k * self.step_size_s)
 
     def update_jacobi(self, k: int) -> None:
         """Read all outputs, then set all inputs, for the components communicating at ``k``."""
-        t = self.start_s + k * self.step_size_s
         last = k == self.n_steps
-        for unit in self.units:
+        for unit in self._readers_all:
             if k % unit.m == 0 or last:
-                self._get(unit, unit.out_vr_all, unit.n_nonft + unit.n_ft, unit.out_ptr_all, t)
-        for unit in self.units:
+                status = unit.get_real(unit.handle, unit.out_vr_all, unit.n_nonft + unit.n_ft, unit.out_ptr_all)
+                if status > 1:
+                    self._fail(unit, "fmi2GetReal", status, self.start_s + k * self.step_size_s)
+        for unit in self._setters_all:
             if k % unit.m == 0 or last:
-                self._set(unit, unit.in_all, k, t)
+                self._set(unit, unit.in_all, k, self.start_s + k * self.step_size_s)
 
     def initialize_propagation(self) -> None:
         """Propagate outputs to inputs at t0 (in initialization mode), Gauss-Seidel order.
@@ -418,12 +449,10 @@ class FixedStepAlgorithm:
     def step(self, k: int) -> None:
         """``fmi2DoStep(t_k, m h)`` for every component communicating at ``k``."""
         t = self.start_s + k * self.step_size_s
-        h = self.step_size_s
-        remaining = self.n_steps - k
         for unit in self.units:
             if k % unit.m == 0:
-                size = h * (unit.m if unit.m <= remaining else remaining)
-                status = unit.instance.do_step(unit.instance.handle, t, size, 1)
+                size = unit.size if k + unit.m <= self.n_steps else (self.n_steps - k) * self.step_size_s
+                status = unit.do_step(unit.handle, t, size, 1)
                 if status > 1:
                     self._fail(unit, "fmi2DoStep", status, t)
 
@@ -440,7 +469,7 @@ class FixedStepAlgorithm:
         after each step.
         """
         n = self.n_steps
-        update = self.update
+        update = self.update_jacobi if self.scheme is CouplingScheme.JACOBI else self.update_gauss_seidel
         step = self.step
         t0, h = self.start_s, self.step_size_s
         for k in range(n):

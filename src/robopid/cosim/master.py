@@ -218,7 +218,7 @@ class _RecordPlan:
         self.algorithm = algorithm
         self.recorder = recorder
         value_cols, value_slots = [], []
-        input_cols: dict[int, tuple[list[int], list[int]]] = {}
+        input_cols: dict[int, tuple[np.ndarray, list[int], list[int]]] = {}
         extra: dict[tuple[int, str], tuple[list[int], list[int]]] = {}
         unit_index = {u.name: u.index for u in algorithm.units}
         for col, name in enumerate(record):
@@ -226,9 +226,9 @@ class _RecordPlan:
             if name in algorithm.slot:
                 value_cols.append(col)
                 value_slots.append(algorithm.slot[name])
-            elif name in algorithm.input_position:
-                ui, pos = algorithm.input_position[name]
-                cols, positions = input_cols.setdefault(ui, ([], []))
+            elif name in algorithm.input_view:
+                view, pos = algorithm.input_view[name]
+                cols, positions = input_cols.setdefault(id(view), (view, [], []))[1:]
                 cols.append(col)
                 positions.append(pos)
             else:
@@ -240,8 +240,8 @@ class _RecordPlan:
         self.value_cols = np.asarray(value_cols, dtype=np.intp)
         self.value_slots = np.asarray(value_slots, dtype=np.intp)
         self.inputs = [
-            (algorithm.units[ui].in_values, np.asarray(cols, dtype=np.intp), np.asarray(pos, dtype=np.intp))
-            for ui, (cols, pos) in input_cols.items()
+            (view, np.asarray(cols, dtype=np.intp), np.asarray(pos, dtype=np.intp))
+            for view, cols, pos in input_cols.values()
         ]
         self.extra = []
         import ctypes
@@ -406,11 +406,7 @@ def simulate(
             if hasattr(obs, "simulation_initialized"):
                 obs.simulation_initialized(experiment.start_s, n_steps)
         step_complete = _step_callback(observers, progress, n_steps)
-        try:
-            algorithm.run(plan, record_every, step_complete)
-        except CosimError as exc:
-            exc.partial_results = recorder.results()
-            raise
+        algorithm.run(plan, record_every, step_complete)
         results = recorder.results()
         if progress is not None:
             progress(n_steps, n_steps)
@@ -418,6 +414,10 @@ def simulate(
             if hasattr(obs, "simulation_complete"):
                 obs.simulation_complete(results)
         return results
+    except CosimError as exc:
+        if exc.partial_results is None:
+            exc.partial_results = recorder.results()
+        raise
     except FmiCallFailed as exc:
         instance = next((i for i in instances if i.name == current), None)
         logs = list(instance.log_messages) if instance is not None else []

@@ -1,0 +1,45 @@
+#!/usr/bin/env python
+"""Build the robopid FMUs into fmus/.
+
+    python build_fmus.py                                  # every built-in robot
+    python build_fmus.py --robot arm.urdf --name MyArm [--tip tool0] [--out DIR]
+
+Writes <Name>Plant.fmu and <Name>Controller.fmu per robot and prints one line per FMU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
+
+from robopid.errors import RobopidError  # noqa: E402
+from robopid.fmu.builder import build_builtin_fmus, build_robot_fmus  # noqa: E402
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", help="URDF file (or built-in robot name) to build FMUs for")
+    parser.add_argument("--name", help="FMU name prefix for --robot, e.g. MyArm")
+    parser.add_argument("--tip", help="tip link of the chain (default: the URDF's only leaf)")
+    parser.add_argument("--out", default="fmus", help="output folder (default: fmus)")
+    args = parser.parse_args(argv)
+    if (args.robot is None) != (args.name is None):
+        parser.error("--robot and --name go together")
+    if args.tip and not args.robot:
+        parser.error("--tip needs --robot")
+    try:
+        if args.robot:
+            build_robot_fmus(args.robot, args.name, tip=args.tip, dest_dir=args.out, progress=print)
+        else:
+            build_builtin_fmus(args.out, progress=print)
+    except RobopidError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -7,6 +7,7 @@ import shutil
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from robopid.errors import RobopidError
@@ -419,3 +420,235 @@ def test_duplicate_labels_missing_fmu_and_bad_toml(fmus, tmp_path):
         parse_scenario("[scenario\nname=1", tmp_path / "bad.toml")
     with pytest.raises(ScenarioError, match="scenario file not found"):
         load_scenario(tmp_path / "missing.toml")
+
+
+# --- running scenarios: two tiny pythonfmu FMUs and an independent recursion ------------------------
+
+TOY_PLANT = '''
+from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+
+
+class ToyPlant(Fmi2Slave):
+    """m qdd = tau + tau_dist with an exact zero-order-hold step; do_step fails when m <= 0."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.v = {"q": 0.0, "qd": 0.0, "tau": 0.0, "tau_dist": 0.0, "q0": 0.0, "mass_factor": 1.0}
+        self.started = False
+        C, V = Fmi2Causality, Fmi2Variability
+        for name, caus, var in (("tau", C.input, V.continuous), ("tau_dist", C.input, V.continuous),
+                                ("q", C.output, V.continuous), ("qd", C.output, V.continuous),
+                                ("q0", C.parameter, V.fixed), ("mass_factor", C.parameter, V.fixed)):
+            self.register_variable(Real(f"{name}[1]", causality=caus, variability=var,
+                                        getter=self._getter(name), setter=self._setter(name)))
+
+    def _getter(self, name):
+        def get():
+            return self.v["q0"] if name == "q" and not self.started else self.v[name]
+        return get
+
+    def _setter(self, name):
+        def set_(value):
+            self.v[name] = value
+        return set_
+
+    def exit_initialization_mode(self):
+        self.v["q"] = self.v["q0"]
+        self.started = True
+
+    def do_step(self, current_time, step_size):
+        m = self.v["mass_factor"]
+        if m <= 0:
+            raise ValueError(f"mass_factor must be > 0, got {m}")
+        a = (self.v["tau"] + self.v["tau_dist"]) / m
+        self.v["q"] += self.v["qd"] * step_size + 0.5 * a * step_size ** 2
+        self.v["qd"] += a * step_size
+        return True
+'''
+
+TOY_CONTROLLER = '''
+from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+
+
+class ToyController(Fmi2Slave):
+    """PD with a critically damped double pole at -1/lambda: tau = (q_ref - q)/lambda^2 - 2 qd/lambda."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.v = {"q": 0.0, "qd": 0.0, "q_ref": 0.0, "lambda": 0.5}
+        C, V = Fmi2Causality, Fmi2Variability
+        for name in ("q", "qd", "q_ref"):
+            self.register_variable(Real(f"{name}[1]", causality=C.input, variability=V.continuous,
+                                        getter=self._getter(name), setter=self._setter(name)))
+        self.register_variable(Real("lambda", causality=C.parameter, variability=V.fixed,
+                                    getter=self._getter("lambda"), setter=self._setter("lambda")))
+        self.register_variable(Real("tau[1]", causality=C.output, variability=V.continuous, getter=self._tau))
+
+    def _tau(self):
+        lam = self.v["lambda"]
+        return (self.v["q_ref"] - self.v["q"]) / lam ** 2 - 2.0 * self.v["qd"] / lam
+
+    def _getter(self, name):
+        return lambda: self.v[name]
+
+    def _setter(self, name):
+        def set_(value):
+            self.v[name] = value
+        return set_
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+
+def _declare_no_feedthrough(fmu: Path) -> None:
+    """pythonfmu lists outputs without dependencies (= all inputs); the plant's q, qd have none."""
+    with zipfile.ZipFile(fmu) as zf:
+        items = {n: zf.read(n) for n in zf.namelist()}
+    xml = items["modelDescription.xml"].decode()
+    items["modelDescription.xml"] = xml.replace('"/>\n\t\t</Outputs>', '" dependencies=""/>\n\t\t</Outputs>').replace(
+        '<Unknown index="3"/>', '<Unknown index="3" dependencies=""/>').encode()
+    with zipfile.ZipFile(fmu, "w") as zf:
+        for name, data in items.items():
+            zf.writestr(name, data)
+
+
+@pytest.fixture(scope="module")
+def toy_fmus(tmp_path_factory):
+    pythonfmu = pytest.importorskip("pythonfmu")
+    root = tmp_path_factory.mktemp("toy")
+    out = root / "fmus"
+    out.mkdir()
+    for name, src in (("ToyPlant", TOY_PLANT), ("ToyController", TOY_CONTROLLER)):
+        script = root / f"{name}.py"
+        script.write_text(src)
+        pythonfmu.FmuBuilder.build_FMU(script, dest=out)
+    _declare_no_feedthrough(out / "ToyPlant.fmu")
+    xml = zipfile.ZipFile(out / "ToyPlant.fmu").read("modelDescription.xml").decode()
+    assert xml.count('dependencies=""') == 2
+    return out
+
+
+TOY = """
+[scenario]
+name = "toy"
+description = "double integrator under PD"
+[components.plant]
+fmu = "{fmus}/ToyPlant.fmu"
+[components.plant.parameters]
+q0 = [0.25]
+[components.controller]
+fmu = "{fmus}/ToyController.fmu"
+[components.controller.parameters]
+lambda = 0.5
+[[stimuli]]
+target = "controller.q_ref"
+kind = "constant"
+value = [1.0]
+[[stimuli]]
+target = "plant.tau_dist[1]"
+kind = "step"
+time = 4.0
+after = 0.5
+[experiment]
+stop = 8.0
+step = 0.01
+[record]
+every = 2
+{variants}
+[metrics]
+disturbance_time = 4.0
+"""
+
+VARIANTS = "".join(f'[[variants]]\nlabel = "{lab}"\n"plant.mass_factor" = {m}\n'
+                   for lab, m in (("nominal", 1.0), ("heavy", 2.0)))
+
+
+def _reference(mass, lam=0.5, q0=0.25, r=1.0, h=0.01, stop=8.0, t_d=4.0, d=0.5):
+    """Gauss-Seidel semantics written out: tau_k = PD(q_k, qd_k), then the exact ZOH step."""
+    n = round(stop / h)
+    q, qd = q0, 0.0
+    qs, taus = [], []
+    for k in range(n + 1):
+        tau = (r - q) / lam**2 - 2.0 * qd / lam
+        qs.append(q)
+        taus.append(tau)
+        a = (tau + (d if k * h >= t_d - 1e-12 else 0.0)) / mass
+        q, qd = q + qd * h + 0.5 * a * h * h, qd + a * h
+    return np.asarray(qs), np.asarray(taus)
+
+
+
+@pytest.mark.fmu
+def test_run_scenario_matches_independent_recursion(toy_fmus, tmp_path):
+    from robopid.metrics import read_results_csv, step_metrics
+    from robopid.scenario import run_scenario
+
+    path = tmp_path / "toy.toml"
+    path.write_text(TOY.format(fmus=toy_fmus, variants=VARIANTS))
+    report = run_scenario(path, tmp_path / "out", progress=False)
+    assert report.exit_code == 0 and not report.failures
+    assert report.completed == ("nominal", "heavy")
+    cols = read_results_csv(tmp_path / "out" / "results.csv")
+    assert list(cols)[:2] == ["variant", "time"]
+    assert {"plant.q[1]", "plant.qd[1]", "controller.tau[1]"} <= set(cols)
+    for label, mass in (("nominal", 1.0), ("heavy", 2.0)):
+        rows = cols["variant"] == label
+        t = cols["time"][rows]
+        np.testing.assert_allclose(t, 0.02 * np.arange(401), atol=1e-12)
+        q_ref, tau_ref = _reference(mass)
+        np.testing.assert_allclose(cols["plant.q[1]"][rows], q_ref[::2], atol=1e-12)
+        np.testing.assert_allclose(cols["controller.tau[1]"][rows], tau_ref[::2], atol=1e-12)
+        expected = step_metrics(t, q_ref[::2], reference=1.0, disturbance_time=4.0, tau=tau_ref[::2])
+        got = next(m for m in report.metrics if m.variant == label).metrics
+        for name in ("overshoot_pct", "settling_time_s", "iae", "disturbance_peak", "peak_torque"):
+            assert getattr(got, name) == pytest.approx(getattr(expected, name), rel=1e-9, abs=1e-12)
+    assert [p.name for p in report.figures] == ["responses.png", "torques.png"]
+    assert all(p.stat().st_size > 5000 for p in report.figures)
+    summary = report.summary_md.read_text()
+    assert "| nominal | q1 |" in summary and "| heavy | q1 |" in summary
+    # controller tuning from robopid.control for lambda = 0.5: the paper's kp = 4, ki = 2, kd = 3, Tf = 0.125
+    assert "| 0.5 | 4 | 2 | 3 | 0.125 |" in summary
+    assert "Mn" in summary and "FAILED" not in summary
+
+
+@pytest.mark.fmu
+def test_failing_variant_does_not_lose_the_others(toy_fmus, tmp_path, capsys):
+    from robopid.metrics import read_results_csv
+    from robopid.scenario import run_command
+
+    variants = "".join(f'[[variants]]\nlabel = "{lab}"\n"plant.mass_factor" = {m}\n'
+                       for lab, m in (("a", 1.0), ("broken", 0.0), ("c", 2.0)))
+    path = tmp_path / "toy.toml"
+    path.write_text(TOY.format(fmus=toy_fmus, variants=variants))
+    code = run_command([str(path), "--out", str(tmp_path / "out"), "--no-progress"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "variant 'broken' failed" in err and "CosimError" in err
+    cols = read_results_csv(tmp_path / "out" / "results.csv")
+    assert list(dict.fromkeys(cols["variant"])) == ["a", "c"]
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "`broken`" in summary and "**FAILED**" in summary and "## Failures" in summary
+
+
+@pytest.mark.fmu
+def test_resume_keeps_completed_variants(toy_fmus, tmp_path, monkeypatch):
+    import robopid.cosim.master as master
+    from robopid.scenario import run_scenario
+
+    path = tmp_path / "toy.toml"
+    path.write_text(TOY.format(fmus=toy_fmus, variants=VARIANTS))
+    first = run_scenario(path, tmp_path / "out", progress=False, isolate=False)
+    before = (tmp_path / "out" / "results.csv").read_text()
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("resume re-ran a completed variant")
+
+    monkeypatch.setattr(master, "simulate", no_run)
+    again = run_scenario(path, tmp_path / "out", progress=False, resume=True, isolate=False)
+    assert again.exit_code == 0 and again.completed == first.completed
+    assert (tmp_path / "out" / "results.csv").read_text() == before
+    assert again.metrics == first.metrics
+    path.write_text(path.read_text().replace("stop = 8.0", "stop = 6.0"))
+    with pytest.raises(ScenarioError, match="cannot resume"):
+        run_scenario(path, tmp_path / "out", progress=False, resume=True, isolate=False)

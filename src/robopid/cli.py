@@ -147,11 +147,28 @@ def _run_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- run
+
+
+def _configure_run(parser: argparse.ArgumentParser) -> None:
+    from robopid.scenario import configure_run_parser
+
+    parser.description = "Run a scenario file: results.csv, summary.md and figures in --out; print the metrics."
+    configure_run_parser(parser)
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    from robopid.scenario import run_from_args
+
+    return run_from_args(args)
+
+
 # ----------------------------------------------------------------------------- table and entry
 
 
 COMMANDS: dict[str, Command] = {
     "tune": Command(help="λ-tuning: gains, Ms, Mn; pick λ from a spec", configure=_configure_tune, run=_run_tune),
+    "run": Command(help="run a scenario file (TOML)", configure=_configure_run, run=_run_run),
 }
 
 

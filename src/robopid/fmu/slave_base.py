@@ -67,11 +67,14 @@ def _version_tuple(text: str) -> tuple:
     return tuple(parts)
 
 
-def missing_requirements(requirements=REQUIREMENTS) -> list:
-    """Problems with the running Python and ``requirements``; [] when everything is there.
+def missing_requirements(requirements=None) -> list:
+    """Problems with the running Python and ``requirements`` (default :data:`REQUIREMENTS`).
 
-    Each entry names the package (or Python) and what was found.
+    Returns [] when everything is there; each entry names the package (or Python) and what
+    was found.
     """
+    if requirements is None:
+        requirements = REQUIREMENTS
     problems = []
     if sys.version_info[:2] < PYTHON_MIN:
         problems.append(

@@ -183,12 +183,17 @@ def test_misspelt_parameter_suggests_the_fmu_name(fmus):
 
 
 def test_misspelt_keys_without_fmus_get_suggestions(tmp_path):
-    text = BASE.format(plant_extra="", extra="algoritm = 'jacobi'\n[figure]\ndpi = 100\n")
+    text = BASE.format(plant_extra="", extra="algoritm = 'jacobi'\n[figure]\ndpi = 100\n"
+                       "[[variants]]\nlabel = 'x'\n\"plnat.mass_factor\" = 1.1\ncontroler.lambda = 0.1\n")
     with pytest.raises(ScenarioError) as exc:
         parse_scenario(text, tmp_path / "x.toml")
     probs = problems_of(exc)
     assert "did you mean 'algorithm'" in probs["experiment.algoritm"]
     assert "did you mean 'figures'" in probs["figure"]
+    assert "unknown component 'plnat' in 'plnat.mass_factor'; did you mean 'plant'" in probs[
+        "variants[1].plnat.mass_factor"]
+    assert "did you mean 'controller'" in probs["variants[1].controler"]
+    assert len(probs) == 4
 
 
 def test_all_problems_reported_at_once(fmus):
@@ -652,3 +657,31 @@ def test_resume_keeps_completed_variants(toy_fmus, tmp_path, monkeypatch):
     path.write_text(path.read_text().replace("stop = 8.0", "stop = 6.0"))
     with pytest.raises(ScenarioError, match="cannot resume"):
         run_scenario(path, tmp_path / "out", progress=False, resume=True, isolate=False)
+
+
+@pytest.mark.fmu
+def test_paper_fig5_nominal_with_built_fmus_follows_the_closed_loop(tmp_path):
+    """Shipped scenario + the project's FMUs: nominal q_i(t) vs q0 + (r - q0) L^-1[(λs/4+1)/(s(λs+1)^4)]."""
+    builder = pytest.importorskip("robopid.fmu.builder")
+    from robopid.metrics import read_results_csv
+    from robopid.scenario import run_scenario
+
+    builder.build_builtin_fmus(tmp_path / "fmus")
+    text = (ROOT / "scenarios" / "paper_fig5.toml").read_text()
+    text = text.split("[[variants]]")[0] + '[[variants]]\nlabel = "nominal"\n'  # nominal only
+    text = text.replace("stop = 20.0", "stop = 6.0").replace("time = 10.0", "time = 5.0")
+    text += "[metrics]\ndisturbance_time = 5.0\n[figures]\nresponses = false\ntorques = false\n"
+    (tmp_path / "scenarios").mkdir()
+    path = tmp_path / "scenarios" / "fig5_short.toml"
+    path.write_text(text)
+    report = run_scenario(path, tmp_path / "out", progress=False)
+    assert report.exit_code == 0, report.failures
+    cols = read_results_csv(tmp_path / "out" / "results.csv")
+    t = cols["time"]
+    x = t / 0.5
+    y = 1 - np.exp(-x) * (1 + x + x**2 / 2 + x**3 / 6) + x**3 * np.exp(-x) / 24
+    window = t < 5.0
+    for j, q0 in ((1, 0.0), (2, math.pi / 4), (3, 0.0)):
+        err = cols[f"plant.q[{j}]"][window] - (q0 + (1.0 - q0) * y[window])
+        assert np.max(np.abs(err)) < 1e-2 * (1.0 - q0) + 2e-3, (j, np.max(np.abs(err)))
+    assert "| nominal | q1 |" in report.summary_md.read_text()

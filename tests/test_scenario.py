@@ -685,3 +685,20 @@ def test_paper_fig5_nominal_with_built_fmus_follows_the_closed_loop(tmp_path):
         err = cols[f"plant.q[{j}]"][window] - (q0 + (1.0 - q0) * y[window])
         assert np.max(np.abs(err)) < 1e-2 * (1.0 - q0) + 2e-3, (j, np.max(np.abs(err)))
     assert "| nominal | q1 |" in report.summary_md.read_text()
+
+
+def test_docs_describe_every_key():
+    """docs/scenario-format.md has a section per table and a row per key and stimulus field."""
+    from robopid.scenario import KEYS, STIMULUS_FIELDS
+
+    doc = (ROOT / "docs" / "scenario-format.md").read_text()
+    for section, keys in KEYS.items():
+        head = "[[" + section + "]]" if section in ("connections", "stimuli", "variants") else "[" + section + "]"
+        assert f"## `{head}`" in doc or f"### `{head}`" in doc, head
+        for key in keys:
+            assert f"| `{key}` |" in doc, f"{section}.{key} undocumented"
+    for kind, (required, optional) in STIMULUS_FIELDS.items():
+        row = next((line for line in doc.splitlines() if line.startswith(f"| `{kind}` |")), None)
+        assert row is not None, kind
+        for f in (*required, *optional):
+            assert f"`{f}`" in row, f"stimulus field {kind}.{f} undocumented"

@@ -49,6 +49,7 @@ __all__ = [
     "parse_scenario",
     "resolve_scenario",
     "STIMULUS_FIELDS",
+    "KEYS",
     "RunReport",
     "build_system",
     "run_scenario",
@@ -229,6 +230,20 @@ class Scenario:
 
 _SECTIONS = ("scenario", "components", "connections", "stimuli", "experiment", "record", "variants", "sweep",
              "metrics", "figures")
+#: the keys each table accepts (``[[variants]]`` also takes ``"component.variable"`` overrides;
+#: ``[[stimuli]]`` takes ``target``, ``kind`` and the fields of `STIMULUS_FIELDS`)
+KEYS: dict[str, tuple[str, ...]] = {
+    "scenario": ("name", "description", "connect_by_name"),
+    "components.<name>": ("fmu", "parameters", "start", "step_multiple"),
+    "connections": ("from", "to", "gain", "offset"),
+    "stimuli": ("target", "kind"),
+    "experiment": ("start", "stop", "step", "algorithm"),
+    "record": ("variables", "every"),
+    "variants": ("label", "description"),
+    "sweep": ("parameter", "values", "labels"),
+    "metrics": ("joints", "reference", "disturbance_time", "signal", "torque", "tolerance"),
+    "figures": ("responses", "torques", "dpi", "title"),
+}
 _VARNAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*(\[[1-9][0-9]*\])?$")
 _INDEXED = re.compile(r"^(?P<base>.+)\[(?P<index>[1-9][0-9]*)\]$")
 
@@ -343,7 +358,7 @@ def _expand_value(name: str, value, path: str, ck: _Checker) -> dict[str, Value]
 
 def _parse_info(doc, ck: _Checker, default_name: str) -> ScenarioInfo:
     t = ck.get(doc, "scenario", "", "table", default={}) or {}
-    ck.unknown_keys(t, ("name", "description", "connect_by_name"), "scenario")
+    ck.unknown_keys(t, KEYS["scenario"], "scenario")
     return ScenarioInfo(
         name=ck.get(t, "name", "scenario", "string", default=default_name),
         description=ck.get(t, "description", "scenario", "string", default=""),
@@ -363,7 +378,7 @@ def _parse_components(doc, ck: _Checker, base: Path) -> dict[str, ComponentSpec]
             continue
         if not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", name):
             ck.add(path, "component names are identifiers (letters, digits, _)")
-        ck.unknown_keys(t, ("fmu", "parameters", "start", "step_multiple"), path)
+        ck.unknown_keys(t, KEYS["components.<name>"], path)
         fmu = ck.get(t, "fmu", path, "string", required=True)
         values = {}
         for section in ("parameters", "start"):
@@ -405,7 +420,7 @@ def _array_of_tables(doc, key: str, ck: _Checker) -> list[tuple[str, dict]]:
 def _parse_connections(doc, ck: _Checker, comps) -> list[ConnectionSpec]:
     out = []
     for path, t in _array_of_tables(doc, "connections", ck):
-        ck.unknown_keys(t, ("from", "to", "gain", "offset"), path)
+        ck.unknown_keys(t, KEYS["connections"], path)
         src = ck.get(t, "from", path, "string", required=True)
         dst = ck.get(t, "to", path, "string", required=True)
         gain = ck.get(t, "gain", path, "number", default=None)
@@ -516,7 +531,7 @@ def _parse_stimuli(doc, ck: _Checker, comps) -> list[StimulusSpec]:
 def _parse_experiment(doc, ck: _Checker) -> ExperimentSpec:
     t = ck.get(doc, "experiment", "", "table", required=True, default={}) or {}
     p = "experiment"
-    ck.unknown_keys(t, ("start", "stop", "step", "algorithm"), p)
+    ck.unknown_keys(t, KEYS["experiment"], p)
     start = ck.get(t, "start", p, "number", default=0.0)
     stop = ck.get(t, "stop", p, "number", required="experiment" in doc)
     step = ck.get(t, "step", p, "number", required="experiment" in doc)
@@ -539,7 +554,7 @@ def _parse_experiment(doc, ck: _Checker) -> ExperimentSpec:
 def _parse_record(doc, ck: _Checker, comps) -> RecordSpec:
     t = ck.get(doc, "record", "", "table", default={}) or {}
     p = "record"
-    ck.unknown_keys(t, ("variables", "every"), p)
+    ck.unknown_keys(t, KEYS["record"], p)
     every = ck.get(t, "every", p, "integer", default=1)
     if every is not None and every < 1:
         ck.add(f"{p}.every", f"must be >= 1, got {every}")
@@ -596,7 +611,7 @@ def _parse_variants(doc, ck: _Checker, comps) -> list[VariantSpec]:
             out.append(VariantSpec(label, _frozen(ov), desc or ""))
     if "sweep" in doc:
         t = ck.get(doc, "sweep", "", "table", default={}) or {}
-        ck.unknown_keys(t, ("parameter", "values", "labels"), "sweep")
+        ck.unknown_keys(t, KEYS["sweep"], "sweep")
         param = ck.get(t, "parameter", "sweep", "string", required=True)
         values = ck.get(t, "values", "sweep", "array", required=True) or []
         labels = ck.get(t, "labels", "sweep", "array", default=None)
@@ -635,7 +650,7 @@ def _deduce_reference(stimuli: Sequence[StimulusSpec], signal_input: str = "q_re
 def _parse_metrics(doc, ck: _Checker, stimuli) -> MetricsSpec:
     t = ck.get(doc, "metrics", "", "table", default={}) or {}
     p = "metrics"
-    ck.unknown_keys(t, ("joints", "reference", "disturbance_time", "signal", "torque", "tolerance"), p)
+    ck.unknown_keys(t, KEYS["metrics"], p)
     joints = ck.get(t, "joints", p, "array", default=None)
     if joints is not None:
         if not joints or not all(_is_int(j) and j >= 1 for j in joints):
@@ -682,7 +697,7 @@ def _parse_metrics(doc, ck: _Checker, stimuli) -> MetricsSpec:
 def _parse_figures(doc, ck: _Checker) -> FiguresSpec:
     t = ck.get(doc, "figures", "", "table", default={}) or {}
     p = "figures"
-    ck.unknown_keys(t, ("responses", "torques", "dpi", "title"), p)
+    ck.unknown_keys(t, KEYS["figures"], p)
     dpi = ck.get(t, "dpi", p, "integer", default=120)
     if dpi is not None and not 20 <= dpi <= 1200:
         ck.add(f"{p}.dpi", f"expected 20..1200, got {dpi}")

@@ -26,7 +26,7 @@ from robopid.cosim import (
     SystemCheckError,
     simulate,
 )
-from robopid.cosim.fmu import FmuInstance, load_fmu
+from robopid.cosim.fmu import FmiCallFailed, FmuInstance, load_fmu
 
 pytestmark = pytest.mark.fmu
 
@@ -305,3 +305,46 @@ def test_time_comes_from_a_step_counter(integrator):
     r = simulate(System([Component("integ", integrator)]), Experiment(0.0, n * h, h), record=["integ.x"],
                  record_every=100)
     np.testing.assert_array_equal(r.time, np.arange(0, n + 1, 100) * h)  # t_k = t0 + k h exactly
+
+
+def test_initialization_error_names_component_and_function(integrator, gain, monkeypatch):
+    # pythonfmu slaves cannot fail in initialization without crashing the process (an exception
+    # in a slave method segfaults pythonfmu 0.7), so the failing FMI call is injected here.
+    closed = []
+    original_close = FmuInstance.close
+    original_call = FmuInstance.call
+    monkeypatch.setattr(FmuInstance, "close", lambda self: (closed.append(self.name), original_close(self))[1])
+
+    def call(self, function, *args):
+        if self.name == "integ" and function == "exitInitializationMode":
+            self.log_messages.append("[ERROR] injected failure")
+            self.failed = True
+            raise FmiCallFailed("fmi2ExitInitializationMode", 3)
+        return original_call(self, function, *args)
+
+    monkeypatch.setattr(FmuInstance, "call", call)
+    system = System([Component("gain", gain), Component("integ", integrator)])
+    with pytest.raises(CosimError) as info:
+        simulate(system, Experiment(0.0, 1.0, 0.1))
+    err = info.value
+    assert err.component == "integ" and err.function == "fmi2ExitInitializationMode"
+    assert err.time_s == 0.0 and err.status == 3
+    assert err.log_messages == ["[ERROR] injected failure"]
+    assert len(err.partial_results) == 0
+    assert sorted(closed) == ["gain", "integ"]
+
+
+def test_errors_and_results_survive_pickling(integrator):
+    import pickle
+
+    system = System([Component("integ", integrator, parameters={"x0": 2.0, "fail_time": 0.15})])
+    with pytest.raises(CosimError) as info:
+        simulate(system, Experiment(0.0, 1.0, 0.1), record=["integ.x"])
+    copy = pickle.loads(pickle.dumps(info.value))
+    assert (copy.component, copy.function, copy.time_s, str(copy)) == (
+        "integ", "fmi2DoStep", info.value.time_s, str(info.value))
+    np.testing.assert_array_equal(copy.partial_results["integ.x"], [2.0, 2.0, 2.0])
+    loop = AlgebraicLoopError(["a.y", "b.u"])
+    assert pickle.loads(pickle.dumps(loop)).cycle == ["a.y", "b.u"]
+    check = SystemCheckError(["p1", "p2"])
+    assert pickle.loads(pickle.dumps(check)).problems == ["p1", "p2"]

@@ -1,6 +1,7 @@
 """Test FMU: explicit-Euler integrator x_{k+1} = x_k + h*u_k (no direct feedthrough).
 
 Fails (do_step returns False after logging an error) once the step starts at t > fail_time.
+(It never raises: pythonfmu 0.7 crashes the process after an exception in a slave method.)
 """
 
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real

@@ -29,6 +29,9 @@ class SystemCheckError(CosimConfigError):
         lines = "\n  ".join(self.problems)
         super().__init__(f"{len(self.problems)} problem(s) in the system:\n  {lines}")
 
+    def __reduce__(self):  # picklable (variants may run in child processes)
+        return (type(self), (self.problems,))
+
 
 class AlgebraicLoopError(CosimConfigError):
     """A cycle of direct-feedthrough outputs: ``cycle`` lists ``component.variable`` in order."""
@@ -40,6 +43,9 @@ class AlgebraicLoopError(CosimConfigError):
             f"algebraic loop among direct-feedthrough outputs: {path} "
             "(Gauss-Seidel cannot order it; break it with a non-feedthrough component or use JACOBI)"
         )
+
+    def __reduce__(self):
+        return (type(self), (self.cycle,))
 
 
 class ExperimentError(CosimConfigError):
@@ -85,3 +91,9 @@ class CosimError(RobopidError):
         if self.log_messages:
             message += "; FMU log: " + " | ".join(self.log_messages[-5:])
         super().__init__(message)
+
+    def __reduce__(self):  # picklable with its partial results (variants may run in child processes)
+        return (
+            type(self),
+            (self.component, self.function, self.time_s, self.status, self.log_messages, self.partial_results),
+        )

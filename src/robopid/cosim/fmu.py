@@ -311,12 +311,14 @@ class FmuInstance:
                 instanceName=instance_name,
             )
         except Exception as exc:
+            _log_targets.pop(self._log_id, None)
             raise FmuFileError(f"{description.path}: cannot load the FMU's binary: {exc}") from None
         self._instantiated = False
         try:
             self.slave.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
         except Exception:
             self.slave.freeLibrary()
+            _log_targets.pop(self._log_id, None)
             raise FmiCallFailed("fmi2Instantiate", 3) from None
         self._instantiated = True
         functions = self.slave._functions
@@ -356,7 +358,7 @@ class FmuInstance:
                 self.call("setString", vrs, [str(v) for v in vals])
 
     def close(self) -> None:
-        """Terminate (unless failed) and free the instance; never raises."""
+        """Terminate (unless failed) and free the instance (library stays loaded); never raises."""
         if not self._instantiated:
             return
         self._instantiated = False
@@ -366,7 +368,10 @@ class FmuInstance:
             except Exception:  # noqa: BLE001 - cleanup must go on; the FMU's log has the cause
                 pass
         try:
-            self.slave.freeInstance()
+            # fmi2FreeInstance only: the shared library stays loaded for the process (dlopen is
+            # reference-counted, so a later instance reuses it); unloading a library that embeds
+            # an interpreter (pythonfmu) while Python objects it created are alive is not safe.
+            self.slave.fmi2FreeInstance(self.slave.component)
         except Exception:  # noqa: BLE001
             pass
         _log_targets.pop(self._log_id, None)

@@ -9,6 +9,7 @@ freed (``try/finally``), also when a run fails.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 from dataclasses import dataclass, field
@@ -244,8 +245,6 @@ class _RecordPlan:
             for view, cols, pos in input_cols.values()
         ]
         self.extra = []
-        import ctypes
-
         for (ui, kind), (cols, vrs) in extra.items():
             ctype = ctypes.c_double if kind == "get_real" else ctypes.c_int
             buffer = (ctype * len(vrs))()

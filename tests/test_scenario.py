@@ -430,6 +430,8 @@ def test_duplicate_labels_missing_fmu_and_bad_toml(fmus, tmp_path):
 # --- running scenarios: two tiny pythonfmu FMUs and an independent recursion ------------------------
 
 TOY_PLANT = '''
+import os
+
 from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
 
 
@@ -463,7 +465,9 @@ class ToyPlant(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         m = self.v["mass_factor"]
-        if m <= 0:
+        if m < 0:
+            os._exit(3)  # a crashing FMU (only ever run in a child process)
+        if m == 0:
             raise ValueError(f"mass_factor must be > 0, got {m}")
         a = (self.v["tau"] + self.v["tau_dist"]) / m
         self.v["q"] += self.v["qd"] * step_size + 0.5 * a * step_size ** 2
@@ -623,17 +627,19 @@ def test_failing_variant_does_not_lose_the_others(toy_fmus, tmp_path, capsys):
     from robopid.scenario import run_command
 
     variants = "".join(f'[[variants]]\nlabel = "{lab}"\n"plant.mass_factor" = {m}\n'
-                       for lab, m in (("a", 1.0), ("broken", 0.0), ("c", 2.0)))
+                       for lab, m in (("a", 1.0), ("broken", 0.0), ("crash", -1.0), ("c", 2.0)))
     path = tmp_path / "toy.toml"
     path.write_text(TOY.format(fmus=toy_fmus, variants=variants))
     code = run_command([str(path), "--out", str(tmp_path / "out"), "--no-progress"])
     assert code == 1
     err = capsys.readouterr().err
     assert "variant 'broken' failed" in err and "CosimError" in err
+    assert "variant 'crash' failed: ProcessDied" in err and "exited with code 3" in err
     cols = read_results_csv(tmp_path / "out" / "results.csv")
     assert list(dict.fromkeys(cols["variant"])) == ["a", "c"]
     summary = (tmp_path / "out" / "summary.md").read_text()
-    assert "`broken`" in summary and "**FAILED**" in summary and "## Failures" in summary
+    assert "`broken`" in summary and "`crash`" in summary and summary.count("**FAILED**") == 2
+    assert "## Failures" in summary
 
 
 @pytest.mark.fmu

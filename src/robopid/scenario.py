@@ -1113,21 +1113,24 @@ def build_system(resolved: ResolvedScenario, label: str):
     return System(components, connections, stimuli), experiment
 
 
-def _variant_worker(conn, system, experiment, record, every) -> None:  # pragma: no cover - runs in a child
-    """Child process: simulate one variant, send progress and the Results (or the error) through ``conn``."""
+def _variant_worker_main(job_file: str, result_file: str) -> int:  # pragma: no cover - runs in a child
+    """Child process: simulate the pickled job, print progress lines, pickle the outcome."""
+    import pickle
+
+    with open(job_file, "rb") as fh:
+        system, experiment, record, every = pickle.load(fh)
     try:
         from robopid.cosim.master import simulate
 
         def progress(k, n):
-            conn.send(("progress", k, n))
+            print(f"progress {k} {n}", flush=True)
 
-        results = simulate(system, experiment, record=record, record_every=every, progress=progress)
-        conn.send(("done", results))
-    except Exception as exc:
-        conn.send(("error", type(exc).__name__, str(exc), getattr(exc, "time_s", None),
-                   getattr(exc, "partial_results", None)))
-    finally:
-        conn.close()
+        outcome = ("done", simulate(system, experiment, record=record, record_every=every, progress=progress))
+    except Exception as exc:  # reported to the parent, which lists it as the variant's failure
+        outcome = ("error", type(exc).__name__, str(exc), getattr(exc, "time_s", None))
+    with open(result_file, "wb") as fh:
+        pickle.dump(outcome, fh)
+    return 0
 
 
 class VariantFailed(RobopidError):
@@ -1140,35 +1143,46 @@ class VariantFailed(RobopidError):
 
 
 def _simulate_isolated(system, experiment, record, every, progress):
-    """Run `simulate` in a fresh (spawned) process; a crash of an FMU cannot take the caller down."""
-    import multiprocessing as mp
+    """Run `simulate` in a fresh Python process; a crash of an FMU cannot take the caller down.
 
-    ctx = mp.get_context("spawn")
-    parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_variant_worker, args=(child, system, experiment, record, every), daemon=True)
-    proc.start()
-    child.close()
-    try:
-        while True:
-            try:
-                msg = parent.recv()
-            except EOFError:
-                proc.join()
-                raise VariantFailed("ProcessDied", f"the simulation process exited with code {proc.exitcode} "
-                                    "without a result (FMU crash?)") from None
-            if msg[0] == "progress":
-                if progress is not None:
-                    progress(msg[1], msg[2])
-            elif msg[0] == "done":
-                return msg[1]
-            else:
-                raise VariantFailed(msg[1], msg[2], msg[3])
-    finally:
-        parent.close()
-        proc.join(timeout=30)
-        if proc.is_alive():  # pragma: no cover
-            proc.kill()
-            proc.join()
+    The child is ``python -c`` (not multiprocessing), so the caller's ``__main__`` is never
+    re-imported; the job and the result travel as pickles in a temporary directory.
+    """
+    import os
+    import pickle
+    import subprocess
+    import tempfile
+
+    import robopid
+
+    package_root = str(Path(robopid.__file__).resolve().parents[1])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = package_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    with tempfile.TemporaryDirectory(prefix="robopid-variant-") as tmp:
+        job, result = os.path.join(tmp, "job.pickle"), os.path.join(tmp, "result.pickle")
+        with open(job, "wb") as fh:
+            pickle.dump((system, experiment, record, every), fh)
+        code = "import sys; from robopid.scenario import _variant_worker_main as m; sys.exit(m(sys.argv[1], sys.argv[2]))"
+        proc = subprocess.Popen([sys.executable, "-c", code, job, result], stdout=subprocess.PIPE, text=True, env=env)
+        try:
+            for line in proc.stdout:
+                parts = line.split()
+                if len(parts) == 3 and parts[0] == "progress":
+                    if progress is not None:
+                        progress(int(parts[1]), int(parts[2]))
+                else:
+                    sys.stdout.write(line)  # anything else the FMUs print
+        finally:
+            proc.stdout.close()
+            returncode = proc.wait()
+        if not os.path.exists(result):
+            raise VariantFailed("ProcessDied", f"the simulation process exited with code {returncode} "
+                                "without a result (FMU crash?)")
+        with open(result, "rb") as fh:
+            outcome = pickle.load(fh)
+    if outcome[0] == "done":
+        return outcome[1]
+    raise VariantFailed(outcome[1], outcome[2], outcome[3])
 
 
 def _columns(runs) -> dict:
@@ -1276,7 +1290,7 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
         Keep the variants already in ``out_dir/results.csv`` from a previous run of the
         *same* scenario file (checked by its SHA-256) and run only the others.
     isolate : bool
-        Simulate each variant in its own spawned process (default): an FMU that crashes or
+        Simulate each variant in its own Python process (default): an FMU that crashes or
         cannot be instantiated twice in one process cannot affect the other variants.
 
     Returns

@@ -24,6 +24,10 @@ _LAZY = {
     "PIDGains": "robopid.control.tuning",
     "max_sensitivity": "robopid.control.analysis",
     "noise_sensitivity": "robopid.control.analysis",
+    "choose_lambda": "robopid.control.analysis",
+    "loop_functions": "robopid.control.analysis",
+    "ComputedTorqueController": "robopid.control.computed_torque",
+    "LambdaPID": "robopid.control.pid",
     "RobopidError": "robopid.errors",
     "RobotDescriptionError": "robopid.errors",
 }

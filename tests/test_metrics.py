@@ -195,3 +195,19 @@ def test_metrics_table_errors():
     bad["variant"] = np.concatenate([results["variant"][:5], results["variant"][5:][::-1]])
     with pytest.raises(MetricsError, match="not contiguous"):
         metrics_table(bad, reference=1.0)
+
+
+def test_metrics_table_accepts_master_results(tmp_path):
+    from robopid.cosim.recorders import Results, read_results_csv as read_runs, write_results_csv
+
+    results, taus = _table()
+    runs = {}
+    for label in taus:
+        rows = results["variant"] == label
+        names = [n for n in results if n not in ("variant", "time")]
+        runs[label] = Results(results["time"][rows], names, np.column_stack([results[n][rows] for n in names]))
+    direct = metrics_table(runs, reference=[1.0, 2.0])
+    assert direct == metrics_table(results, reference=[1.0, 2.0])
+    path = write_results_csv(tmp_path / "results.csv", runs)
+    assert metrics_table(read_runs(path), reference=[1.0, 2.0]) == direct
+    assert metrics_table(read_results_csv(path), reference=[1.0, 2.0]) == direct

@@ -284,7 +284,13 @@ def split_variants(results: Mapping[str, Sequence]) -> list[tuple[str, dict[str,
     results : mapping of column name to array, shape (N,) each
         As read from ``results.csv``: a ``variant`` column (labels) and ``time`` (s).
         Without a ``variant`` column the whole table is one variant labelled ``""``.
+        A mapping ``{label: Results}`` of the master's result objects is accepted too.
     """
+    if results and all(hasattr(v, "names") and hasattr(v, "time") for v in results.values()):
+        # {label: robopid.cosim Results}, as returned by robopid.cosim.recorders.read_results_csv
+        return [(str(lab), {"time": np.asarray(r.time, dtype=np.float64),
+                            **{n: np.asarray(r[n], dtype=np.float64) for n in r.names}})
+                for lab, r in results.items()]
     if "time" not in results:
         raise MetricsError(f"results table has no 'time' column; columns: {sorted(results)}")
     n = len(results["time"])
@@ -355,15 +361,16 @@ def metrics_table(
     list of MetricsRow
         Variants in order of appearance, joints ascending within each variant.
     """
+    variants = split_variants(results)
     if joints is None:
-        joints = joint_columns(results.keys(), signal)
+        joints = joint_columns(variants[0][1].keys() if variants else (), signal)
         if not joints:
-            raise MetricsError(f"results table has no column {signal}[i]; columns: {sorted(results)}")
+            raise MetricsError(f"results table has no column {signal}[i]; columns: {sorted(variants[0][1])}")
     joints = [int(j) for j in joints]
     refs = _per_joint(reference, joints, "reference")
     starts = _per_joint(y0, joints, "y0")
     rows = []
-    for label, cols in split_variants(results):
+    for label, cols in variants:
         for j in joints:
             name = f"{signal}[{j}]"
             if name not in cols:

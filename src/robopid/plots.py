@@ -67,13 +67,13 @@ def plot_signals(
     matplotlib.figure.Figure
         The figure (axes ``fig.axes[k]`` for joint ``joints[k]``); already saved.
     """
+    variants = split_variants(results)
     if joints is None:
-        joints = joint_columns(results.keys(), prefix)
+        joints = joint_columns(variants[0][1].keys() if variants else (), prefix)
         if not joints:
-            raise MetricsError(f"results table has no column {prefix}[i]; columns: {sorted(results)}")
+            raise MetricsError(f"results table has no column {prefix}[i]")
     joints = [int(j) for j in joints]
     refs = _per_joint(reference, joints, "reference")
-    variants = split_variants(results)
     n = len(joints)
     fig = Figure(figsize=(7.0, 1.0 + 2.2 * n), layout="constrained")
     FigureCanvasAgg(fig)

@@ -26,7 +26,8 @@ import pytest
 
 import robopid
 from robopid.dynamics.integrators import integrate_adaptive, integrate_fixed_step
-from robopid.engines import EngineError, EngineStateError, MujocoEngine, PinocchioEngine, PlantEngine
+from robopid.engines import (EngineError, EngineStateError, MujocoEngine, PinocchioEngine, PlantEngine,
+                             RodriguesEngine)
 from robopid.errors import DimensionError
 
 pin = pytest.importorskip("pinocchio")
@@ -145,7 +146,10 @@ def max_error(a, b):
 # --------------------------------------------------------------------------- contract
 
 
-@pytest.mark.parametrize("cls", [PinocchioEngine, MujocoEngine])
+ENGINES = [RodriguesEngine, PinocchioEngine, MujocoEngine]
+
+
+@pytest.mark.parametrize("cls", ENGINES)
 def test_engines_satisfy_the_protocol_and_joint_order(cls):
     path, tip = ROBOTS["scara"]
     engine = cls(path, tip=tip)
@@ -173,6 +177,41 @@ def test_mujoco_joint_order_and_model_cleanup():
         assert not np.any(array)
     assert model.ngeom == 0  # meshes stripped, never needed
     assert model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+
+
+def test_rodrigues_engine_is_our_plant_integrator():
+    """RodriguesEngine.step is integrate_fixed_step on the scaled robot, bit for bit."""
+    path, _ = ROBOTS["neuroarm3"]
+    factors = np.array([1.2, 0.8, 1.3])
+    robot = robopid.load_robot(path).with_mass_factors(factors)
+    engine = RodriguesEngine(path)
+    engine.set_mass_factors(factors)
+    q, qd = initial_state(3)
+    engine.reset(q, qd)
+    for k in range(20):
+        tau = np.array([0.5, -1.0, 0.2]) * math.cos(k)
+        q, qd, qdd = integrate_fixed_step(robot, q, qd, tau, 1.5e-3, MAX_SUBSTEP)
+        engine.step(tau, 1.5e-3)
+    np.testing.assert_array_equal(engine.q, q)
+    np.testing.assert_array_equal(engine.qd, qd)
+    np.testing.assert_array_equal(engine.qdd, qdd)
+
+
+@pytest.mark.parametrize("cls", ENGINES)
+def test_gravity_can_be_changed(cls):
+    """Gravity along +x instead of -z: every engine's q̈ equals ours with that gravity."""
+    path, _ = ROBOTS["planar2"]
+    gravity = np.array([3.0, 0.0, -1.62])
+    robot = robopid.load_robot(path).with_gravity(gravity)
+    engine = cls(path)
+    engine.set_gravity(gravity)
+    q, qd, tau = np.array([0.3, -0.4]), np.array([0.1, 0.2]), np.array([0.5, -0.3])
+    np.testing.assert_allclose(engine.forward_dynamics(q, qd, tau), robot.forward_dynamics(q, qd, tau),
+                               rtol=1e-9, atol=1e-12)
+    engine.reset(q, qd)
+    engine.step(tau, 1e-3)
+    expected = integrate_fixed_step(robot, q, qd, tau, 1e-3, MAX_SUBSTEP)[0]
+    assert max_error(engine.q, expected) <= 1e-12  # MuJoCo: default timestep 1e-4 s, RK4
 
 
 def test_pinocchio_continuous_joint_is_cos_sin():
@@ -277,8 +316,8 @@ def test_locked_joints_at_mimic_offsets(tmp_path):
         for engine in engines:
             assert max_error(engine.forward_dynamics(q, qd, tau), ours) <= 1e-9 * max(1.0, np.max(np.abs(ours)))
     # the offsets matter: locking at zero instead gives other dynamics
-    zero = robopid.load_robot(tmp_path / "zero.urdf", tip="tool") if (
-        (tmp_path / "zero.urdf").write_text(text.replace('offset="0.9"', 'offset="0"'))) else None
+    (tmp_path / "zero.urdf").write_text(text.replace('offset="0.9"', 'offset="0"'))
+    zero = robopid.load_robot(tmp_path / "zero.urdf", tip="tool")
     q, qd, tau = next(random_states(robot.n, 1, seed=23))
     assert max_error(zero.forward_dynamics(q, qd, tau), robot.forward_dynamics(q, qd, tau)) > 1e-4
 
@@ -410,7 +449,7 @@ def test_mujoco_open_loop_rk4_equals_ours_at_the_same_substep():
 # --------------------------------------------------------------------------- state
 
 
-@pytest.mark.parametrize("cls", [PinocchioEngine, MujocoEngine])
+@pytest.mark.parametrize("cls", ENGINES)
 def test_state_round_trip_is_exact(cls):
     path, tip = ROBOTS["scara"]
     engine = cls(path, tip=tip)
@@ -460,6 +499,10 @@ def test_bad_arguments_name_the_thing():
         PinocchioEngine(path, integrator="euler")
     with pytest.raises(EngineError, match="integrator = 'rk4'"):
         MujocoEngine(path, integrator="rk4")
+    with pytest.raises(EngineError, match="integrator = 'RK4'"):
+        RodriguesEngine(path, integrator="RK4")
+    with pytest.raises(EngineError, match="gravity"):
+        MujocoEngine(path, gravity=(0, 0))
     with pytest.raises(EngineError, match="timestep_s = 0"):
         MujocoEngine(path, timestep_s=0)
     with pytest.raises(EngineError, match="max_substep_s"):

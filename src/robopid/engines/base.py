@@ -2,11 +2,13 @@
 
 A *plant engine* integrates the joint-space dynamics of one robot (from a URDF file) with the
 torque held constant over each interval, exactly what a plant FMU does in ``doStep``. Our own
-Rodrigues plant, :class:`~robopid.engines.pinocchio_engine.PinocchioEngine` and
+Rodrigues plant (:class:`~robopid.engines.rodrigues_engine.RodriguesEngine`),
+:class:`~robopid.engines.pinocchio_engine.PinocchioEngine` and
 :class:`~robopid.engines.mujoco_engine.MujocoEngine` all offer it, so a plant slave can drive
 any of them:
 
     engine.set_mass_factors(mass_factor)      # before reset (parameters)
+    engine.set_gravity(gravity)
     engine.reset(q0, qd0)                     # exitInitializationMode
     engine.step(tau + tau_dist, h)            # doStep: torque held over h seconds
     engine.q, engine.qd, engine.qdd, engine.end_effector()   # outputs
@@ -61,6 +63,9 @@ class PlantEngine(Protocol):
     def set_mass_factors(self, factors) -> None:
         """True mass of link i = factors[i] × its mass in the URDF (inertia scaled alike)."""
 
+    def set_gravity(self, gravity) -> None:
+        """Gravitational acceleration in the base frame, shape (3,), m/s²."""
+
     def reset(self, q0, qd0) -> None:
         """Start from q0 (rad or m), qd0 (rad/s or m/s); the held torque becomes zero."""
 
@@ -76,6 +81,10 @@ class PlantEngine(Protocol):
     @property
     def qdd(self) -> np.ndarray:
         """Acceleration at the current state with the last torque, rad/s² (m/s²)."""
+
+    def forward_dynamics(self, q, qd, tau) -> np.ndarray:
+        """q̈ at any state with torque tau, without changing the state (for ``qdd`` with the
+        current inputs: the plant's direct feedthrough from tau)."""
 
     def end_effector(self) -> np.ndarray:
         """Tool point (origin of the tip link) in the base frame, shape (3,), m."""
@@ -237,6 +246,12 @@ class EngineBase:
         self._apply_mass_factors(arr)
         self._qdd = None
 
+    def set_gravity(self, gravity) -> None:
+        """Gravitational acceleration in the base frame, shape (3,), m/s² (the plant's ``gravity``)."""
+        self.gravity = check_gravity(gravity)
+        self._apply_gravity(self.gravity)
+        self._qdd = None
+
     def reset(self, q0, qd0) -> None:
         """Set the state to (q0, qd0), shapes (n,); the held torque becomes zero."""
         self._q = self._vector("q0", q0)
@@ -326,6 +341,9 @@ class EngineBase:
 
     # -- hooks -----------------------------------------------------------------------------
     def _apply_mass_factors(self, factors: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _apply_gravity(self, gravity: np.ndarray) -> None:
         raise NotImplementedError
 
     def _set_physical_state(self) -> None:

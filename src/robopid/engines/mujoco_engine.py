@@ -219,6 +219,9 @@ class MujocoEngine(EngineBase):
         self.model.body_inertia[:] = self._nominal_inertia * scale[:, None]
         self._mj.mj_setConst(self.model, self._scratch)
 
+    def _apply_gravity(self, gravity):
+        self.model.opt.gravity[:] = gravity
+
     def _load(self, data, q, qd, tau):
         data.qpos[self._qadr] = q
         data.qvel[self._dadr] = qd

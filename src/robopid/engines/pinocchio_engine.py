@@ -135,6 +135,9 @@ class PinocchioEngine(EngineBase):
             self.model.inertias[jid] = pin.Inertia(f * nominal.mass, nominal.lever.copy(),
                                                    f * nominal.inertia)
 
+    def _apply_gravity(self, gravity):
+        self.model.gravity.linear = gravity
+
     def _acceleration(self, q, qd, tau):
         a = self._pin.aba(self.model, self.data, self.configuration(q), self._to_v(qd), self._to_v(tau))
         return np.asarray(a)[self._v_index].copy()

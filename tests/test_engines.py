@@ -214,6 +214,22 @@ def test_gravity_can_be_changed(cls):
     assert max_error(engine.q, expected) <= 1e-12  # MuJoCo: default timestep 1e-4 s, RK4
 
 
+@pytest.mark.parametrize("cls", ENGINES)
+def test_engine_from_a_given_chain_needs_no_urdf_parser(cls, monkeypatch):
+    """With ``chain=`` (what a plant FMU has in robot.json) yourdfpy is never imported."""
+    path, tip = ROBOTS["gripper_arm"]
+    chain = robopid.load_chain_model(path, tip=tip)
+    monkeypatch.setitem(__import__("sys").modules, "yourdfpy", None)  # import would fail
+    engine = cls(path, chain=chain)
+    assert engine.joint_names == chain.joint_names and engine.tool_name == "ee_link"
+    robot = robopid.Robot(chain)
+    q, qd, tau = next(random_states(3, 1, seed=41))
+    np.testing.assert_allclose(engine.forward_dynamics(q, qd, tau), robot.forward_dynamics(q, qd, tau),
+                               rtol=1e-9, atol=1e-12)
+    with pytest.raises(EngineError, match="nope.urdf: URDF file not found"):
+        cls(path.parent / "nope.urdf", chain=chain)
+
+
 def test_pinocchio_continuous_joint_is_cos_sin():
     engine = PinocchioEngine(*ROBOTS["scara"])
     assert engine.model.nq == 5 and engine.model.nv == 4

@@ -200,12 +200,16 @@ class EngineBase:
 
     engine_name = "engine"
 
-    def __init__(self, urdf_path, tip=None):
-        from ..robots.urdf import load_chain_model
-
+    def __init__(self, urdf_path, tip=None, chain=None):
         self.urdf_path = os.fspath(urdf_path)
+        if not os.path.isfile(self.urdf_path):
+            raise EngineError(f"{self.urdf_path}: URDF file not found")
+        if chain is None:
+            from ..robots.urdf import load_chain_model
+
+            chain = load_chain_model(self.urdf_path, tip)
         #: The loader's view of the chain (names, locked joints, tool link; not used for physics).
-        self.chain = load_chain_model(self.urdf_path, tip)
+        self.chain = chain
         self.tip = tip
         self.n = self.chain.n
         self.joint_names = tuple(self.chain.joint_names)

@@ -135,6 +135,10 @@ class MujocoEngine(EngineBase):
         MuJoCo's integrator (``opt.integrator``). ``"Euler"`` is MuJoCo's semi-implicit Euler.
     gravity : array_like, shape (3,)
         Gravitational acceleration in the base frame, m/s².
+    chain : ChainModel, optional
+        The chain as our loader built it (e.g. from a plant FMU's ``robot.json``); given, the
+        URDF is not parsed by yourdfpy and ``tip`` is ignored (joint names, locked joints and
+        the tool link are taken from it).
 
     Examples
     --------
@@ -149,10 +153,11 @@ class MujocoEngine(EngineBase):
 
     engine_name = "mujoco"
 
-    def __init__(self, urdf_path, tip=None, timestep_s=1e-4, integrator="RK4", gravity=(0.0, 0.0, -9.81)):
+    def __init__(self, urdf_path, tip=None, timestep_s=1e-4, integrator="RK4", gravity=(0.0, 0.0, -9.81),
+                 chain=None):
         import mujoco
 
-        super().__init__(urdf_path, tip)
+        super().__init__(urdf_path, tip, chain)
         self._mj = mujoco
         if integrator not in INTEGRATORS:
             raise EngineError(f"integrator = {integrator!r}; expected one of {', '.join(INTEGRATORS)}")

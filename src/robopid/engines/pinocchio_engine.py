@@ -44,6 +44,10 @@ class PinocchioEngine(EngineBase):
         Largest RK4 substep, s.
     tolerance : float
         rtol = atol of DOP853 (``"adaptive"``).
+    chain : ChainModel, optional
+        The chain as our loader built it (e.g. from a plant FMU's ``robot.json``); given, the
+        URDF is not parsed by yourdfpy and ``tip`` is ignored (joint names, locked joints and
+        the tool link are taken from it).
 
     Examples
     --------
@@ -59,10 +63,10 @@ class PinocchioEngine(EngineBase):
     engine_name = "pinocchio"
 
     def __init__(self, urdf_path, tip=None, gravity=(0.0, 0.0, -9.81), integrator="rk4",
-                 max_substep_s=1e-3, tolerance=1e-10):
+                 max_substep_s=1e-3, tolerance=1e-10, chain=None):
         import pinocchio as pin
 
-        super().__init__(urdf_path, tip)
+        super().__init__(urdf_path, tip, chain)
         self._pin = pin
         if integrator not in INTEGRATORS:
             raise EngineError(f"integrator = {integrator!r}; expected one of {', '.join(INTEGRATORS)}")

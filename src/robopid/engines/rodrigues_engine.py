@@ -31,15 +31,19 @@ class RodriguesEngine(EngineBase):
         (DOP853, rtol = atol = ``tolerance``), as the plant FMU's ``integrator`` = 1 or 2.
     max_substep_s, tolerance : float
         As for the plant FMU.
+    chain : ChainModel, optional
+        The chain as our loader built it (e.g. from a plant FMU's ``robot.json``); given, the
+        URDF is not parsed by yourdfpy and ``tip`` is ignored (joint names, locked joints and
+        the tool link are taken from it).
     """
 
     engine_name = "rodrigues"
 
     def __init__(self, urdf_path, tip=None, gravity=(0.0, 0.0, -9.81), integrator="rk4",
-                 max_substep_s=1e-3, tolerance=1e-10):
+                 max_substep_s=1e-3, tolerance=1e-10, chain=None):
         from ..dynamics.rodrigues import Robot
 
-        super().__init__(urdf_path, tip)
+        super().__init__(urdf_path, tip, chain)
         if integrator not in INTEGRATORS:
             raise EngineError(f"integrator = {integrator!r}; expected one of {', '.join(INTEGRATORS)}")
         self.integrator = integrator

@@ -106,8 +106,9 @@ def test_neuroarm3_structure():
     assert model.joint_types == ("revolute",) * 3
     np.testing.assert_array_equal(model.axis, [[0, 0, 1], [0, 1, 0], [0, 1, 0]])
     np.testing.assert_allclose(model.first_joint_origin, [0, 0, 0.10])
-    # O1O2, O2O3 from the URDF; O3 → tool0 = forearm 0.20 + wrist roll 0.05 + 0.03 + 0.05 (flange).
-    np.testing.assert_allclose(model.joint_to_next, [[0, 0, 0.10], [0, 0, 0.28], [0.33, 0, 0]], atol=1e-15)
+    # O1O2, O2O3 from the URDF; O3 → tool0 = forearm 0.20 + wrist roll 0.05 + 0.03 + 0.05 (flange),
+    # all along +z: at q = 0 the arm is stretched straight up.
+    np.testing.assert_allclose(model.joint_to_next, [[0, 0, 0.10], [0, 0, 0.28], [0, 0, 0.33]], atol=1e-15)
     np.testing.assert_allclose(model.effort, [20, 30, 15])
     np.testing.assert_allclose(model.velocity, [3, 3, 3])
     np.testing.assert_allclose(model.upper, [2.9671, 1.7453, 2.0944])
@@ -115,26 +116,73 @@ def test_neuroarm3_structure():
     np.testing.assert_allclose(model.gravity, [0, 0, -9.81])
 
 
-def test_neuroarm3_forearm_merges_wrist_links_by_hand():
-    """Forearm body = forearm + wrist_roll_link + wrist_pitch_link + flange (fixed joints)."""
-    model = load_chain_model(builtin_urdf_path("neuroarm3"))
-    # (mass, COM x from the elbow axis, Ixx, Iyy, Izz) of the four links, from the URDF text.
-    parts = [
-        (0.6, 0.10, 0.0001875, 0.00209375, 0.00209375),
-        (0.15, 0.20 + 0.025, 0.00003, 0.00004625, 0.00004625),
-        (0.12, 0.25 + 0.015, 0.000032, 0.000025, 0.000025),
-        (0.2, 0.28 + 0.025, 0.000075, 0.0000566667, 0.000101667),
-    ]
+def _cylinder_z(m, r, length):
+    """(I_transverse, I_axial) of a uniform solid cylinder with its axis along z, kg·m²."""
+    return m * (3 * r**2 + length**2) / 12, m * r**2 / 2
+
+
+def _merge_on_z(parts):
+    """Lump parts (mass, COM z, I_transverse, I_axial), all COMs on the z axis, by hand.
+
+    Returns (mass, COM z, I_transverse, I_axial) about the common COM (parallel axis theorem).
+    """
     m = sum(p[0] for p in parts)
-    x = sum(p[0] * p[1] for p in parts) / m
-    ixx = sum(p[2] for p in parts)  # all COMs on the x axis: no transfer term about x
-    iyy = sum(p[3] + p[0] * (p[1] - x) ** 2 for p in parts)
-    izz = sum(p[4] + p[0] * (p[1] - x) ** 2 for p in parts)
-    assert model.mass[2] == pytest.approx(1.07, rel=1e-14)
-    np.testing.assert_allclose(model.mass, [0.8, 1.2, m], rtol=1e-14)
-    np.testing.assert_allclose(model.joint_to_com[2], [x, 0, 0], rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(model.inertia_com[2], np.diag([ixx, iyy, izz]), rtol=1e-12, atol=1e-18)
-    np.testing.assert_allclose(model.joint_to_com[:2], [[0, 0, 0.05], [0, 0, 0.14]], atol=1e-15)
+    z = sum(p[0] * p[1] for p in parts) / m
+    transverse = sum(p[2] + p[0] * (p[1] - z) ** 2 for p in parts)
+    axial = sum(p[3] for p in parts)  # all COMs on the z axis: no transfer term about z
+    return m, z, transverse, axial
+
+
+def test_neuroarm3_upper_arm_is_tube_plus_shoulder_counterweight():
+    """Upper arm = 1.2 kg tube (0 … 0.28 m) + 1.6 kg counterweight 0.30 m below the shoulder axis."""
+    model = load_chain_model(builtin_urdf_path("neuroarm3"))
+    m, z, it, ia = _merge_on_z([
+        (1.2, 0.14, *_cylinder_z(1.2, 0.03, 0.28)),
+        (1.6, -0.30, *_cylinder_z(1.6, 0.04, 0.05)),
+    ])
+    assert m == pytest.approx(2.8, rel=1e-14)
+    assert z == pytest.approx(-0.312 / 2.8, rel=1e-14)
+    assert model.mass[1] == pytest.approx(m, rel=1e-14)
+    # the URDF stores the hand-merged COM and tensor to 9 significant digits
+    np.testing.assert_allclose(model.joint_to_com[1], [0, 0, z], rtol=1e-8, atol=1e-15)
+    np.testing.assert_allclose(model.inertia_com[1], np.diag([it, it, ia]), rtol=1e-8, atol=1e-18)
+
+
+def test_neuroarm3_forearm_merges_wrist_links_by_hand():
+    """Forearm body = forearm tube + elbow counterweight + wrist_roll_link + wrist_pitch_link + flange."""
+    model = load_chain_model(builtin_urdf_path("neuroarm3"))
+    # (mass, COM z from the elbow axis, I_transverse, I_axial) of the five parts, the elementary
+    # values typed from their shapes (not from the merged forearm inertial in the URDF).
+    parts = [
+        (0.6, 0.10, *_cylinder_z(0.6, 0.025, 0.20)),           # forearm tube
+        (0.3, -0.25, *_cylinder_z(0.3, 0.03, 0.04)),           # elbow counterweight
+        (0.15, 0.20 + 0.025, *_cylinder_z(0.15, 0.02, 0.05)),  # wrist roll housing
+    ]
+    m, z, it, ia = _merge_on_z(parts)
+    # the two boxes have different moments about x and y: lump them separately
+    boxes = [  # (mass, COM z, Ixx, Iyy, Izz): box a (x) × b (y) × c (z)
+        (0.12, 0.25 + 0.015, 0.12 * (0.04**2 + 0.03**2) / 12, 0.12 * (0.04**2 + 0.03**2) / 12,
+         0.12 * (0.04**2 + 0.04**2) / 12),                      # wrist pitch block 0.04 × 0.04 × 0.03
+        (0.2, 0.28 + 0.025, 0.2 * (0.06**2 + 0.05**2) / 12, 0.2 * (0.03**2 + 0.05**2) / 12,
+         0.2 * (0.03**2 + 0.06**2) / 12),                       # flange + gripper 0.03 × 0.06 × 0.05
+    ]
+    mass = m + sum(b[0] for b in boxes)
+    com = (m * z + sum(b[0] * b[1] for b in boxes)) / mass
+    transfer = m * (z - com) ** 2 + sum(b[0] * (b[1] - com) ** 2 for b in boxes)
+    ixx = it + transfer + sum(b[2] for b in boxes)
+    iyy = it + transfer + sum(b[3] for b in boxes)
+    izz = ia + sum(b[4] for b in boxes)  # all COMs on the z axis: no transfer term about z
+    assert mass == pytest.approx(1.37, rel=1e-14)
+    # the three wrist parts of the loaded body: 0.47 kg with COM ≈ 0.07 m beyond the wrist roll
+    # joint (the lumped wrist the counterbalance was designed with)
+    wrist_com = (model.mass[2] * model.joint_to_com[2][2] - 0.9 * (-0.015 / 0.9)) / 0.47 - 0.20
+    assert 0.068 < wrist_com < 0.071
+    np.testing.assert_allclose(model.mass, [0.8, 2.8, mass], rtol=1e-14)
+    # rtol 1e-8: the forearm inertial in the URDF is hand-merged and rounded to 9 digits, the
+    # elementary wrist tensors to 6
+    np.testing.assert_allclose(model.joint_to_com[2], [0, 0, com], rtol=1e-8, atol=1e-15)
+    np.testing.assert_allclose(model.inertia_com[2], np.diag([ixx, iyy, izz]), rtol=1e-6, atol=1e-18)
+    np.testing.assert_allclose(model.joint_to_com[0], [0, 0, 0.05], atol=1e-15)
 
 
 def test_neuroarm6_spherical_wrist_axes_intersect():
@@ -148,8 +196,10 @@ def test_neuroarm6_spherical_wrist_axes_intersect():
         offset = centre - origin
         # distance from the wrist centre to each wrist axis line
         assert np.linalg.norm(offset - (offset @ axis) * axis) < 1e-15
-    np.testing.assert_allclose(centre, [0.25, 0, 0.48], atol=1e-15)
-    np.testing.assert_allclose(points[6], [0.33, 0, 0.48], atol=1e-15)
+    # stretched straight up at q = 0: shoulder at 0.20 m, elbow 0.48 m, W 0.73 m, tool0 0.81 m
+    np.testing.assert_allclose(centre, [0, 0, 0.73], atol=1e-15)
+    np.testing.assert_allclose(points[6], [0, 0, 0.81], atol=1e-15)
+    np.testing.assert_array_equal(axes, [[0, 0, 1], [0, 1, 0], [0, 0, 1]])
 
 
 # --------------------------------------------------------------------------- conversion

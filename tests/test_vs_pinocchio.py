@@ -170,18 +170,35 @@ def test_neuroarm3_is_neuroarm6_with_wrist_locked():
     compare(robot, reference, np.random.default_rng(4), states=5, what="neuroarm3 vs reduced neuroarm6")
 
 
-def test_neuroarm3_start_configuration_is_regular():
-    """q0 = (0, π/4, 0): A positive definite and the position Jacobian of the tool has full rank."""
-    robot = load_robot("neuroarm3")
-    q0 = np.array([0.0, np.pi / 4, 0.0])
-    assert np.linalg.eigvalsh(robot.inertia(q0))[0] > 1e-3
-    reference = PinocchioReference(builtin_urdf_path("neuroarm3"), robot.joint_names)
+def _tool_position_singular_values(reference, q):
+    """Singular values (m/rad, descending) of Pinocchio's tool0 position Jacobian at q."""
     model, data = reference.model, reference.data
-    config = reference.configuration(q0)
     fid = model.getFrameId("tool0", pin.FrameType.BODY)
-    jacobian = pin.computeFrameJacobian(model, data, config, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
-    singular_values = np.linalg.svd(jacobian, compute_uv=False)
-    assert singular_values[-1] > 0.05  # m/rad: far from a singularity
+    jacobian = pin.computeFrameJacobian(
+        model, data, reference.configuration(np.asarray(q, float)), fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    )[:3]
+    return np.linalg.svd(jacobian, compute_uv=False)
+
+
+def test_neuroarm3_start_configuration_singularities():
+    """Stretched-up arm: q = 0 has rank 1, q0 = (0, π/4, 0) rank 2, (1, 1, 1) full rank.
+
+    Independent reference: at q3 = 0 the arm is a straight line of length 0.61 m from the
+    shoulder to tool0 (elbow 0.28 m from the shoulder, tool0 0.33 m beyond the elbow), so the
+    shoulder and elbow columns are parallel (0.61 n and 0.33 n, n ⊥ the arm) → σ = √(0.61² + 0.33²);
+    the base yaw column is the horizontal reach 0.61 sin q2 along y.
+    """
+    robot = load_robot("neuroarm3")
+    reference = PinocchioReference(builtin_urdf_path("neuroarm3"), robot.joint_names)
+    q0 = np.array([0.0, np.pi / 4, 0.0])
+    assert np.linalg.eigvalsh(robot.inertia(q0))[0] > 1e-2  # A(q0) well positive definite
+    stretched = np.hypot(0.61, 0.33)
+    np.testing.assert_allclose(_tool_position_singular_values(reference, [0, 0, 0]), [stretched, 0, 0], atol=1e-12)
+    # q2 = π/4 moves the tool off the base axis (the paper's reason), the elbow stays stretched
+    np.testing.assert_allclose(
+        _tool_position_singular_values(reference, q0), [stretched, 0.61 * np.sin(np.pi / 4), 0], atol=1e-12
+    )
+    assert _tool_position_singular_values(reference, [1, 1, 1])[-1] > 0.1  # m/rad: regular target
 
 
 def test_vendor_arm_matches_pinocchio():

@@ -5,17 +5,24 @@
 
   ASSUMED DATA. The paper (Mandic et al., "Robust PID Control for Robot Manipulators with
   Parametric Uncertainties") gives no link data. Every length, mass and inertia below is a
-  plausible value for a small laboratory arm, chosen by robopid; see docs/robots.md for the
-  table and the reasoning. The 7th joint of the real arm (gripper) is not modelled: the
+  plausible value for a small laboratory arm, chosen by robopid so that the paper's Section IV
+  results hold qualitatively (lambda = 0.5 stays stable for +10..30 % link masses, with the
+  overshoot of joints 2 and 3 growing with the deviation); see docs/robots.md for the tables
+  and the reasoning. The 7th joint of the real arm (gripper) is not modelled: the
   gripper is lumped into the flange link.
 
   Conventions: SI units. At q = 0 every link frame is parallel to the base frame (the paper's
-  reference configuration): the upper arm points up (+z), the forearm forward (+x).
-  Positive q2 (shoulder) and q3 (elbow) tilt the arm forward/down (rotation about +y).
+  reference configuration) and the whole arm points straight up (+z): upper arm, forearm and
+  wrist along +z, a stretched (singular) configuration; q0 = (0, pi/4, 0) tilts it 45 deg
+  forward. Positive q2 (shoulder) and q3 (elbow) tilt the arm forward (rotation about +y).
+  The upper arm and the forearm each carry a counterweight behind their proximal joint
+  (statically counterbalanced arm). Each counterweight is merged by hand into its link's single
+  <inertial> (no extra fixed child links, so the loader's tool-point rule still finds tool0).
   Inertias: uniform solid cylinders (I_axial = m r^2/2, I_transverse = m (3 r^2 + L^2)/12)
-  or boxes (I_x = m (b^2 + c^2)/12, ...), about the COM, rounded to 6 significant digits.
-  Wrist axes 4 (roll, x), 5 (pitch, y), 6 (roll, x) intersect in the wrist centre W,
-  0.25 m beyond the elbow axis; the tool point tool0 is 0.08 m beyond W.
+  or boxes (I_x = m (b^2 + c^2)/12, ...), about the COM; elementary parts rounded to 6
+  significant digits, the two merged inertials (upper_arm, forearm) to 9.
+  Wrist axes 4 (roll, z at q = 0), 5 (pitch, y), 6 (roll, z) intersect in the wrist
+  centre W, 0.25 m beyond the elbow axis; the tool point tool0 is 0.08 m beyond W.
 -->
 <robot name="neuroarm6">
   <!-- Massless world frame: the robot is bolted to the table with a fixed joint. -->
@@ -62,16 +69,24 @@
     <limit lower="-1.7453" upper="1.7453" effort="30" velocity="3.0"/>
   </joint>
 
-  <!-- Upper arm with the elbow motor: solid cylinder along z, r = 0.03 m, L = 0.28 m, 1.2 kg. -->
+  <!-- Upper arm = two parts merged by hand into one inertial (link frame = shoulder axis):
+         (a) tube with the elbow motor: solid cylinder along z, r = 0.03 m, L = 0.28 m,
+             1.2 kg, COM (0, 0, 0.14), I_C = diag(0.00811, 0.00811, 0.00054);
+         (b) shoulder counterweight behind (below) the shoulder axis: solid cylinder along z,
+             r = 0.04 m, L = 0.05 m, 1.6 kg, COM (0, 0, -0.30),
+             I_C = diag(0.000973333, 0.000973333, 0.00128).
+       m = 2.8 kg; COM z = (1.2 * 0.14 - 1.6 * 0.30) / 2.8 = -0.312 / 2.8 = -0.111428571;
+       Ixx = Iyy = 0.00811 + 0.000973333 + (1.2 * 1.6 / 2.8) * 0.44^2 = 0.141837619;
+       Izz = 0.00054 + 0.00128 = 0.00182 (both COMs on the z axis). -->
   <link name="upper_arm">
     <inertial>
-      <origin xyz="0 0 0.14" rpy="0 0 0"/>
-      <mass value="1.2"/>
-      <inertia ixx="0.00811" ixy="0" ixz="0" iyy="0.00811" iyz="0" izz="0.00054"/>
+      <origin xyz="0 0 -0.111428571" rpy="0 0 0"/>
+      <mass value="2.8"/>
+      <inertia ixx="0.141837619" ixy="0" ixz="0" iyy="0.141837619" iyz="0" izz="0.00182"/>
     </inertial>
   </link>
 
-  <!-- Joint 3: elbow pitch about y at the end of the upper arm. -->
+  <!-- Joint 3: elbow pitch about y at the end of the upper arm tube. -->
   <joint name="elbow_pitch" type="revolute">
     <parent link="upper_arm"/>
     <child link="forearm"/>
@@ -80,30 +95,38 @@
     <limit lower="-2.0944" upper="2.0944" effort="15" velocity="3.0"/>
   </joint>
 
-  <!-- Forearm tube: solid cylinder along x, r = 0.025 m, L = 0.20 m, 0.6 kg. -->
+  <!-- Forearm = two parts merged by hand into one inertial (link frame = elbow axis):
+         (a) tube: solid cylinder along z, r = 0.025 m, L = 0.20 m, 0.6 kg, COM (0, 0, 0.10),
+             I_C = diag(0.00209375, 0.00209375, 0.0001875);
+         (b) elbow counterweight behind (below) the elbow axis (e.g. the wrist motors with
+             their drive transmission): solid cylinder along z, r = 0.03 m, L = 0.04 m,
+             0.3 kg, COM (0, 0, -0.25), I_C = diag(0.0001075, 0.0001075, 0.000135).
+       m = 0.9 kg; COM z = (0.6 * 0.10 - 0.3 * 0.25) / 0.9 = -0.015 / 0.9 = -0.016666667;
+       Ixx = Iyy = 0.00209375 + 0.0001075 + (0.6 * 0.3 / 0.9) * 0.35^2 = 0.02670125;
+       Izz = 0.0001875 + 0.000135 = 0.0003225. -->
   <link name="forearm">
     <inertial>
-      <origin xyz="0.10 0 0" rpy="0 0 0"/>
-      <mass value="0.6"/>
-      <inertia ixx="0.0001875" ixy="0" ixz="0" iyy="0.00209375" iyz="0" izz="0.00209375"/>
+      <origin xyz="0 0 -0.016666667" rpy="0 0 0"/>
+      <mass value="0.9"/>
+      <inertia ixx="0.02670125" ixy="0" ixz="0" iyy="0.02670125" iyz="0" izz="0.0003225"/>
     </inertial>
   </link>
 
-  <!-- Joint 4: wrist roll about the forearm axis x, at the end of the forearm tube. -->
+  <!-- Joint 4: wrist roll about the forearm axis (z at q = 0), at the end of the forearm tube. -->
   <joint name="wrist_roll" type="revolute">
     <parent link="forearm"/>
     <child link="wrist_roll_link"/>
-    <origin xyz="0.20 0 0" rpy="0 0 0"/>
-    <axis xyz="1 0 0"/>
+    <origin xyz="0 0 0.20" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
     <limit lower="-3.1416" upper="3.1416" effort="5" velocity="5.0"/>
   </joint>
 
-  <!-- Wrist roll housing: solid cylinder along x, r = 0.02 m, L = 0.05 m, 0.15 kg. -->
+  <!-- Wrist roll housing: solid cylinder along z, r = 0.02 m, L = 0.05 m, 0.15 kg. -->
   <link name="wrist_roll_link">
     <inertial>
-      <origin xyz="0.025 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0 0.025" rpy="0 0 0"/>
       <mass value="0.15"/>
-      <inertia ixx="0.00003" ixy="0" ixz="0" iyy="0.00004625" iyz="0" izz="0.00004625"/>
+      <inertia ixx="0.00004625" ixy="0" ixz="0" iyy="0.00004625" iyz="0" izz="0.00003"/>
     </inertial>
   </link>
 
@@ -111,35 +134,36 @@
   <joint name="wrist_pitch" type="revolute">
     <parent link="wrist_roll_link"/>
     <child link="wrist_pitch_link"/>
-    <origin xyz="0.05 0 0" rpy="0 0 0"/>
+    <origin xyz="0 0 0.05" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-2.0944" upper="2.0944" effort="5" velocity="5.0"/>
   </joint>
 
-  <!-- Wrist pitch block: box 0.03 x 0.04 x 0.04 m, 0.12 kg, COM 0.015 m beyond W. -->
+  <!-- Wrist pitch block: box 0.04 (x) x 0.04 (y) x 0.03 (z) m, 0.12 kg, COM 0.015 m beyond W. -->
   <link name="wrist_pitch_link">
     <inertial>
-      <origin xyz="0.015 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0 0.015" rpy="0 0 0"/>
       <mass value="0.12"/>
-      <inertia ixx="0.000032" ixy="0" ixz="0" iyy="0.000025" iyz="0" izz="0.000025"/>
+      <inertia ixx="0.000025" ixy="0" ixz="0" iyy="0.000025" iyz="0" izz="0.000032"/>
     </inertial>
   </link>
 
-  <!-- Joint 6: tool roll about x; its axis passes through W (spherical wrist). -->
+  <!-- Joint 6: tool roll about z; its axis passes through W (spherical wrist). -->
   <joint name="tool_roll" type="revolute">
     <parent link="wrist_pitch_link"/>
     <child link="flange"/>
-    <origin xyz="0.03 0 0" rpy="0 0 0"/>
-    <axis xyz="1 0 0"/>
+    <origin xyz="0 0 0.03" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
     <limit lower="-3.1416" upper="3.1416" effort="5" velocity="5.0"/>
   </joint>
 
-  <!-- Flange with the (unmodelled, closed) gripper lumped in: box 0.05 x 0.06 x 0.03 m, 0.2 kg. -->
+  <!-- Flange with the (unmodelled, closed) gripper lumped in: box 0.03 (x) x 0.06 (y) x 0.05 (z) m,
+       0.2 kg, COM 0.025 m beyond the tool roll joint. -->
   <link name="flange">
     <inertial>
-      <origin xyz="0.025 0 0" rpy="0 0 0"/>
+      <origin xyz="0 0 0.025" rpy="0 0 0"/>
       <mass value="0.2"/>
-      <inertia ixx="0.000075" ixy="0" ixz="0" iyy="0.0000566667" iyz="0" izz="0.000101667"/>
+      <inertia ixx="0.000101667" ixy="0" ixz="0" iyy="0.0000566667" iyz="0" izz="0.000075"/>
     </inertial>
   </link>
 
@@ -147,7 +171,7 @@
   <joint name="tool0_joint" type="fixed">
     <parent link="flange"/>
     <child link="tool0"/>
-    <origin xyz="0.05 0 0" rpy="0 0 0"/>
+    <origin xyz="0 0 0.05" rpy="0 0 0"/>
   </joint>
   <link name="tool0"/>
 </robot>

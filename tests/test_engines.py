@@ -27,7 +27,7 @@ import pytest
 import robopid
 from robopid.dynamics.integrators import integrate_adaptive, integrate_fixed_step
 from robopid.engines import (EngineError, EngineStateError, MujocoEngine, PinocchioEngine, PlantEngine,
-                             RodriguesEngine)
+                             RodriguesEngine, create_engine)
 from robopid.errors import DimensionError
 
 pin = pytest.importorskip("pinocchio")
@@ -427,7 +427,7 @@ def test_variable_durations_same_substep_rule():
 #   round-off floor of 1e-11.
 # * Euler (semi-implicit) and implicit/implicitfast (1st order): error ∝ timestep. Halving the
 #   timestep divides the error by ≥ 1.9: the first-order asymptotic ratio is exactly 2 and the
-#   next term of the error expansion moves it by O(h) either way (measured 1.9991–1.9999 on
+#   next term of the error expansion moves it by O(h) either way (measured 1.999–2.001 on
 #   these runs, so a strict "≥ 2" would fail on a correct first-order method). The error
 #   itself must be within MuJoCo's own error estimate: Richardson, err(h) ≈ |q_h − q_{h/2}| ·
 #   2^p/(2^p − 1); we assert err(h) ≤ 1.25 · that estimate. Typical values: 4e-5 rad (NeuroArm-3),
@@ -533,3 +533,13 @@ def test_bad_arguments_name_the_thing():
         engine.set_mass_factors([1.0, -1.0])
     with pytest.raises(EngineError, match="q0"):
         engine.reset([0, float("nan")], [0, 0])
+
+
+def test_create_engine_by_name():
+    path, _ = ROBOTS["planar2"]
+    engine = create_engine("mujoco", path, timestep_s=5e-4, integrator="Euler")
+    assert isinstance(engine, MujocoEngine) and engine.timestep_s == 5e-4
+    with pytest.raises(EngineError, match="engine kind = 'bullet'; expected one of rodrigues, pinocchio, mujoco"):
+        create_engine("bullet", path)
+    with pytest.raises(EngineError, match="timestep_s"):
+        create_engine("pinocchio", path, timestep_s=1e-4)

@@ -257,7 +257,9 @@ def _case_container(plant_path, ctrl_path, h, stop, lam, workdir):
     cv = {v.name: v for v in cmd.modelVariables}
     plant = Component(name="plant", filename=Path(plant_path), modelDescription=pmd)
     ctrl = Component(name="controller", filename=Path(ctrl_path), modelDescription=cmd)
-    variables, mappings = [], {}
+    # the container binary expects the independent variable first
+    variables = [ModelVariable(type="Real", variability="continuous", causality="independent", name="time")]
+    mappings = {}
     for i in range(3):
         out = ModelVariable(type="Real", variability="continuous", causality="output",
                             initial="calculated", name=f"q[{i + 1}]")
@@ -284,11 +286,20 @@ def _case_container(plant_path, ctrl_path, h, stop, lam, workdir):
                           defaultExperiment=DefaultExperiment(stopTime=str(stop), stepSize=str(h)),
                           coSimulation=CoSimulation(fixedInternalStepSize=h),
                           modelVariables=variables)
+    import copy
+
+    def f64(variable):
+        # fmpy 0.3.32 writes the connection's type as "Real", which its own container binary
+        # rejects ("expected Float64"); the mappings are converted, the connections are not
+        variable = copy.copy(variable)
+        variable.type = "Float64"
+        return variable
+
     connections = []
     for i in range(3):
-        connections.append(Connection(plant, [pv[f"q[{i + 1}]"]], ctrl, [cv[f"q[{i + 1}]"]]))
-        connections.append(Connection(plant, [pv[f"qd[{i + 1}]"]], ctrl, [cv[f"qd[{i + 1}]"]]))
-        connections.append(Connection(ctrl, [cv[f"tau[{i + 1}]"]], plant, [pv[f"tau[{i + 1}]"]]))
+        connections.append(Connection(plant, [f64(pv[f"q[{i + 1}]"])], ctrl, [f64(cv[f"q[{i + 1}]"])]))
+        connections.append(Connection(plant, [f64(pv[f"qd[{i + 1}]"])], ctrl, [f64(cv[f"qd[{i + 1}]"])]))
+        connections.append(Connection(ctrl, [f64(cv[f"tau[{i + 1}]"])], plant, [f64(pv[f"tau[{i + 1}]"])]))
     config = Configuration(parallelDoStep=False, modelDescription=md, components=[plant, ctrl],
                            connections=connections, variableMappings=mappings)
     unzipdir = Path(workdir) / "container"
@@ -301,6 +312,17 @@ def _case_container(plant_path, ctrl_path, h, stop, lam, workdir):
 
 
 # -- independent references --------------------------------------------------------------------
+def _robot_of(fmu_path):
+    """The Robot the FMU was built from (its resources/robot.json), for the references."""
+    import zipfile
+
+    from robopid.dynamics.rodrigues import Robot
+    from robopid.fmu.robot_json import chain_from_dict
+
+    with zipfile.ZipFile(fmu_path) as archive:
+        return Robot(chain_from_dict(json.loads(archive.read("resources/robot.json"))))
+
+
 def _analytic_step(lam, t):
     """Unit-step response of (λs/4 + 1)/(λs + 1)^4 (python-control-free: scipy.signal)."""
     from scipy import signal
@@ -345,12 +367,10 @@ def test_simulate_fmu_runs_each_fmu_standalone(fmus, kind, outputs):
     assert len(result["time"]) == 6 and all(np.all(np.isfinite(result[o])) for o in outputs)
 
 
-def _reference_open_loop(t_grid, tau_of, rtol=1e-12):
-    """robopid's forward dynamics integrated by scipy's DOP853 at tight tolerance, tau ZOH per ms."""
-    import robopid
+def _reference_open_loop(robot, t_grid, tau_of, rtol=1e-12):
+    """robopid's forward dynamics integrated by scipy's DOP853 at tight tolerance, tau ZOH per step."""
     from scipy.integrate import solve_ivp
 
-    robot = robopid.load_robot("neuroarm3")
     x = np.concatenate([Q0, np.zeros(3)])
     out = [x[:3].copy()]
     for t0, t1 in zip(t_grid[:-1], t_grid[1:]):
@@ -367,7 +387,8 @@ def test_plant_matches_scipy_reference_with_time_varying_torque(fmus):
     t = np.array(result["time"])
     q = np.array(result["q"]).T
     # fmpy applies the input at each communication point and holds it over the step
-    ref = _reference_open_loop(t, lambda s: np.array([0.5, 2.0 * np.sin(3.0 * s), -0.3]))
+    ref = _reference_open_loop(_robot_of(fmus["plant"]), t,
+                               lambda s: np.array([0.5, 2.0 * np.sin(3.0 * s), -0.3]))
     assert q.shape == ref.shape
     assert np.max(np.abs(q - ref)) < 1e-8
 
@@ -377,16 +398,14 @@ def test_plant_variable_communication_steps_give_the_same_result(fmus):
     schedule = list(rng.uniform(0.2e-3, 3e-3, size=300))
     rows = np.array(_run("plant_open_loop", fmus["plant"], schedule))
     t = np.concatenate([[0.0], rows[:, 0]])
-    ref = _reference_open_loop(t, lambda s: np.array([0.5, 0.0, -0.3]))
+    ref = _reference_open_loop(_robot_of(fmus["plant"]), t, lambda s: np.array([0.5, 0.0, -0.3]))
     assert np.max(np.abs(rows[:, 1:] - ref[1:])) < 1e-8
 
 
 def test_controller_gives_the_torques_of_eqs_10_and_13(fmus):
-    import robopid
-
     lam, h, steps = 0.5, 1e-3, 400
     rows = np.array(_run("controller_scripted", fmus["controller"], lam, steps, h))
-    robot = robopid.load_robot("neuroarm3")
+    robot = _robot_of(fmus["controller"])
     kp, ki, kd, tf = 1 / lam**2, 1 / (4 * lam**3), 3 / (2 * lam), lam / 4
     q_f = rows[0, 1:4].copy()          # bumpless: filter starts at the measurement
     z = kp * q_f / ki                  # and the integral so that u = 0 at rest

@@ -1,0 +1,79 @@
+"""A copied FMU works in a fresh Python environment without robopid, after ``pythonfmu deploy``
+(slow: creates a virtualenv and pip-installs into it; marked ``fmu``)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.fmu
+
+SCRIPT = r"""
+import importlib.util, json, sys
+from fmpy import simulate_fmu
+path = sys.argv[1]
+robopid_installed = importlib.util.find_spec("robopid") is not None
+try:
+    result = simulate_fmu(path, stop_time=0.5, step_size=1e-3, output_interval=0.1,
+                          start_values={"q0[2]": 0.7853981633974483},
+                          output=["q[2]", "qd[3]", "ee[3]"])
+    out = {name: result[name].tolist() for name in result.dtype.names}
+    ok = True
+except Exception as exc:
+    out, ok = str(exc), False
+print("RESULT=" + json.dumps({"ok": ok, "out": out,
+                              "robopid_installed": robopid_installed}))
+"""
+
+
+def _venv_run(python, fmu):
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
+    proc = subprocess.run([str(python), "-c", SCRIPT, str(fmu)], capture_output=True, text=True,
+                          timeout=600, env=env, cwd=str(Path(fmu).parent))
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")]
+    assert lines, f"no result (rc {proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
+    result = json.loads(lines[-1][len("RESULT="):])
+    result["log"] = proc.stdout + proc.stderr  # fmpy's default logger prints the FMU's log
+    return result
+
+
+def test_copied_fmu_runs_in_a_fresh_venv_after_deploy(tmp_path):
+    from robopid.fmu.builder import build_robot_fmus
+
+    plant, _ = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=tmp_path / "build")
+    far = tmp_path / "elsewhere"
+    far.mkdir()
+    fmu = Path(shutil.copy2(plant, far / plant.name))
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    python = venv / "bin" / "python"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    pip = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
+    subprocess.run(pip + ["fmpy", "pythonfmu"], check=True, timeout=900, env=env, capture_output=True)
+
+    # before deploy: numba is missing -> instantiation fails with a message naming it (no crash)
+    before = _venv_run(python, fmu)
+    assert not before["robopid_installed"]
+    assert not before["ok"]
+    log = before["log"]
+    assert "numba" in log and "pythonfmu deploy -f NeuroArm3Plant.fmu" in log, log[-2000:]
+
+    deploy = subprocess.run([str(venv / "bin" / "pythonfmu"), "deploy", "-f", str(fmu)],
+                            capture_output=True, text=True, timeout=1200, env=env)
+    assert deploy.returncode == 0, deploy.stderr[-2000:]
+
+    after = _venv_run(python, fmu)
+    assert not after["robopid_installed"]
+    assert after["ok"], after
+    # same numbers as in the development environment (own process: see test_fmu_built.py)
+    here = _venv_run(sys.executable, plant)
+    assert here["ok"], here
+    for name in ("q[2]", "qd[3]", "ee[3]"):
+        assert np.allclose(after["out"][name], here["out"][name], rtol=1e-12, atol=1e-12)

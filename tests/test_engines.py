@@ -543,3 +543,39 @@ def test_create_engine_by_name():
         create_engine("bullet", path)
     with pytest.raises(EngineError, match="timestep_s"):
         create_engine("pinocchio", path, timestep_s=1e-4)
+
+
+def test_paper_loop_with_mass_variation_agrees_across_engines():
+    """λ = 0.1 s computed-torque loop (nominal model) against +30 % mass plants, 2 s at h = 1 ms.
+
+    The controller is the project's ComputedTorqueController driven as the master drives the
+    controller FMU (output at t_k from the measured state, then advance). Pinocchio and MuJoCo
+    (RK4, 1e-4 s) must follow our plant to 1e-8 rad, and the +30 % masses must matter.
+    """
+    from robopid.control.computed_torque import ComputedTorqueController
+
+    path, _ = ROBOTS["neuroarm3"]
+    nominal = robopid.load_robot(path)
+    gains = robopid.lambda_tuning(0.1)
+    q0, qd0 = initial_state(3)
+    q_ref = q0 + np.array([0.5, -0.3, 0.4])
+
+    def run(engine, factor):
+        engine.set_mass_factors(np.full(3, factor))
+        engine.reset(q0, qd0)
+        controller = ComputedTorqueController(nominal, gains)
+        controller.reset(engine.q, engine.qd, q_ref)
+        out = np.empty((STEPS, 3))
+        for k in range(STEPS):
+            q, qd = engine.q, engine.qd
+            tau, _ = controller.output(q, qd, q_ref)
+            controller.advance(q, qd, q_ref, H)
+            engine.step(tau, H)
+            out[k] = engine.q
+        return out
+
+    ours = run(RodriguesEngine(path), 1.3)
+    assert max_error(run(PinocchioEngine(path), 1.3), ours) <= 1e-8
+    assert max_error(run(MujocoEngine(path, timestep_s=1e-4, integrator="RK4"), 1.3), ours) <= 1e-8
+    assert max_error(run(RodriguesEngine(path), 1.0), ours) > 1e-4
+    assert max_error(ours[-1], q_ref) <= 1e-3  # settled (λ = 0.1 s, 2 s run)

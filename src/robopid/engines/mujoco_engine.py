@@ -264,5 +264,8 @@ class MujocoEngine(EngineBase):
         self._load(data, self._vector("q", q), np.zeros(self.n), np.zeros(self.n))
         self._mj.mj_forward(self.model, data)
         full = np.zeros((self.model.nv, self.model.nv))
-        self._mj.mj_fullM(self.model, data, full)
+        try:  # mujoco >= 3.3: mj_fullM(m, d, dst); before: mj_fullM(m, dst, qM)
+            self._mj.mj_fullM(self.model, data, full)
+        except TypeError:
+            self._mj.mj_fullM(self.model, full, data.qM)
         return full[np.ix_(self._dadr, self._dadr)].copy()

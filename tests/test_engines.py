@@ -13,6 +13,8 @@ Two kinds of runs, 2 s in 1 ms communication steps from q0 = (0, π/4, 0, …):
   its own measured state (what the co-simulation does). NeuroArm-6 runs closed loop only:
   open loop its light wrist tumbles chaotically, so differences of 1e-16 grow to 1e-3 within
   2 s and no integrator comparison means anything there.
+
+Measured figures and the reasons for each tolerance: docs/engines.md.
 """
 
 from __future__ import annotations
@@ -436,9 +438,9 @@ ORDER_CASES = [("RK4", 4, (1e-3, 5e-4, 2.5e-4)), ("Euler", 1, (1e-4, 5e-5)),
                ("implicitfast", 1, (1e-4, 5e-5)), ("implicit", 1, (1e-4, 5e-5))]
 
 
-@pytest.mark.parametrize("name", CLOSED_LOOP)
-def test_mujoco_converges_to_the_reference_at_its_order(name):
-    law, _, reference = trajectories(name, "closed")
+@pytest.mark.parametrize("name, kind", [(n, "closed") for n in CLOSED_LOOP] + [(n, "open") for n in OPEN_LOOP])
+def test_mujoco_converges_to_the_reference_at_its_order(name, kind):
+    law, _, reference = trajectories(name, kind)
     path, tip = ROBOTS[name]
     fine = run_engine(MujocoEngine(path, tip=tip, timestep_s=1e-4, integrator="RK4"), law)
     assert max_error(fine, reference) <= 1e-8

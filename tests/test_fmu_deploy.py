@@ -20,6 +20,19 @@ import importlib.util, json, sys
 from fmpy import simulate_fmu
 path = sys.argv[1]
 robopid_installed = importlib.util.find_spec("robopid") is not None
+if sys.argv[2] == "probe":
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe")
+    try:
+        fmu.instantiate(loggingOn=True)   # fmpy prints the FMU log messages
+        ok = True
+    except Exception as exc:
+        ok = False
+    print("RESULT=" + json.dumps({"ok": ok, "out": None, "robopid_installed": robopid_installed}))
+    sys.exit(0)
 try:
     result = simulate_fmu(path, stop_time=0.5, step_size=1e-3, output_interval=0.1,
                           start_values={"q0[2]": 0.7853981633974483},
@@ -33,9 +46,9 @@ print("RESULT=" + json.dumps({"ok": ok, "out": out,
 """
 
 
-def _venv_run(python, fmu):
+def _venv_run(python, fmu, mode="run"):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
-    proc = subprocess.run([str(python), "-c", SCRIPT, str(fmu)], capture_output=True, text=True,
+    proc = subprocess.run([str(python), "-c", SCRIPT, str(fmu), mode], capture_output=True, text=True,
                           timeout=600, env=env, cwd=str(Path(fmu).parent))
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")]
     assert lines, f"no result (rc {proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
@@ -59,7 +72,7 @@ def test_copied_fmu_runs_in_a_fresh_venv_after_deploy(tmp_path):
     subprocess.run(pip + ["fmpy", "pythonfmu"], check=True, timeout=900, env=env, capture_output=True)
 
     # before deploy: numba is missing -> instantiation fails with a message naming it (no crash)
-    before = _venv_run(python, fmu)
+    before = _venv_run(python, fmu, "probe")
     assert not before["robopid_installed"]
     assert not before["ok"]
     log = before["log"]

@@ -11,8 +11,8 @@ Two kinds of runs, 2 s in 1 ms communication steps from q0 = (0, π/4, 0, …):
   levels changing every 0.1 s, held over the 1 ms steps) applied unchanged to every engine;
 * closed loop: each engine under the same sampled PD law + gravity compensation computed from
   its own measured state (what the co-simulation does). NeuroArm-6 runs closed loop only:
-  open loop its light wrist tumbles chaotically, so differences of 1e-16 grow to 1e-3 within
-  2 s and no integrator comparison means anything there.
+  open loop its light wrist tumbles chaotically, so differences of 1e-16 grow to order 1 within
+  1.5 s; only its first 0.5 s are compared open loop.
 
 Measured figures and the reasons for each tolerance: docs/engines.md.
 """
@@ -382,6 +382,22 @@ def test_open_loop_pinocchio_rk4_matches_our_rk4(name):
     # RK4 with 1 ms substeps: measured ≤ 4e-10 rad over the 2 s against DOP853
     assert max_error(ours, reference) <= 1e-8
     assert max_error(pq, reference) <= 1e-8
+
+
+def test_open_loop_neuroarm6_agrees_until_chaos_takes_over():
+    """NeuroArm-6 open loop: the same agreement while the motion is still regular.
+
+    Measured (max over the first 0.25 s / 0.5 s / 1 s / 2 s): Pinocchio − our RK4 1.3e-14 /
+    1.8e-13 / 2.3e-9 / 37 rad; our RK4 − DOP853 1.0e-9 / 9.6e-6 / 0.68 / 57 rad: the wrist
+    tumbles and any difference, even round-off, grows by ~1e5 per 0.25 s. Hence the closed-loop
+    runs below for this robot.
+    """
+    law, ours, reference = trajectories("neuroarm6", "open")
+    path, tip = ROBOTS["neuroarm6"]
+    pq = run_engine(PinocchioEngine(path, tip=tip), law)
+    quarter, half = int(0.25 / H), int(0.5 / H)
+    assert max_error(pq[:half], ours[:half]) <= 1e-8
+    assert max_error(ours[:quarter], reference[:quarter]) <= 1e-8
 
 
 @pytest.mark.parametrize("name", CLOSED_LOOP)

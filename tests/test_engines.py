@@ -10,7 +10,7 @@ Two kinds of runs, 2 s in 1 ms communication steps from q0 = (0, π/4, 0, …):
 * open loop: one seeded piecewise-constant torque sequence (gravity balance at q0 plus random
   levels changing every 0.1 s, held over the 1 ms steps) applied unchanged to every engine;
 * closed loop: each engine under the same sampled PD law + gravity compensation computed from
-  its own measured state (what the co-simulation does). NeuroArm-6 runs closed loop only:
+  its own measured state (what the co-simulation does). NeuroArm-6 runs closed loop for 2 s:
   open loop its light wrist tumbles chaotically, so differences of 1e-16 grow to order 1 within
   1.5 s; only its first 0.5 s are compared open loop.
 
@@ -338,6 +338,29 @@ def test_locked_joints_at_mimic_offsets(tmp_path):
     zero = robopid.load_robot(tmp_path / "zero.urdf", tip="tool")
     q, qd, tau = next(random_states(robot.n, 1, seed=23))
     assert max_error(zero.forward_dynamics(q, qd, tau), robot.forward_dynamics(q, qd, tau)) > 1e-4
+
+
+def test_off_chain_floating_joint_is_locked_at_identity(tmp_path):
+    """A floating joint off the chain (an object carried by the arm) is rigid in every engine."""
+    path = tmp_path / "carry.urdf"
+    path.write_text("""<robot name="carry">
+  <link name="base"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <link name="l1"><inertial><origin xyz="0.2 0 0"/><mass value="1"/>
+    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial></link>
+  <joint name="grasp" type="floating"><parent link="l1"/><child link="object"/><origin xyz="0.4 0 0.1"/></joint>
+  <link name="object"><inertial><origin xyz="0.05 0 0"/><mass value="0.5"/>
+    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="2e-3" iyz="0" izz="1e-3"/></inertial></link>
+</robot>
+""")
+    robot = robopid.load_robot(path, tip="l1")
+    assert robot.model.locked_joints == ("grasp",)
+    for cls in (PinocchioEngine, MujocoEngine):
+        engine = cls(path, tip="l1")
+        for q, qd, tau in random_states(1, 4, seed=43):
+            np.testing.assert_allclose(engine.forward_dynamics(q, qd, tau), robot.forward_dynamics(q, qd, tau),
+                                       rtol=1e-9, atol=1e-12)
 
 
 def test_tutorial_scara_prismatic_joint_against_pinocchio_and_analytic():

@@ -201,7 +201,10 @@ def _write_joint(model, config, jid: int, value: float) -> None:
     """Write a 1-DOF joint position (rad or m) into a Pinocchio configuration."""
     joint = model.joints[jid]
     if joint.nv != 1:
-        raise EngineError(f"joint {model.names[jid]!r} has nv = {joint.nv}; only 1-DOF joints can be locked")
+        if value == 0.0:  # planar/floating joint locked at its neutral (identity) configuration
+            return
+        raise EngineError(f"joint {model.names[jid]!r} has nv = {joint.nv}; it can only be locked at "
+                          f"its neutral configuration, not at {value!r}")
     if joint.nq == 2:
         config[joint.idx_q:joint.idx_q + 2] = (np.cos(value), np.sin(value))
     else:

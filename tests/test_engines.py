@@ -570,6 +570,8 @@ def test_bad_arguments_name_the_thing():
         engine.step([0, 0, 0], 1e-3)
     with pytest.raises(EngineError, match="duration_s = 0"):
         engine.step([0, 0], 0.0)
+    with pytest.raises(EngineError, match="duration_s = 'soon'"):
+        engine.step([0, 0], "soon")
     with pytest.raises(EngineError, match=r"mass_factor\[2\] = -1.0"):
         engine.set_mass_factors([1.0, -1.0])
     with pytest.raises(EngineError, match="q0"):

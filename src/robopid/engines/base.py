@@ -106,21 +106,32 @@ def substep_count(duration_s: float, max_substep_s: float) -> int:
 
 def check_duration(duration_s) -> float:
     """``duration_s`` as a float, or EngineError unless it is finite and > 0."""
-    value = float(duration_s)
+    try:
+        value = float(duration_s)
+    except (TypeError, ValueError):
+        value = math.nan
     if not (value > 0.0 and math.isfinite(value)):
         raise EngineError(f"duration_s = {duration_s!r}; expected a finite interval > 0 s")
     return value
 
 
 def check_positive(name: str, value) -> float:
-    value_f = float(value)
+    """``value`` as a float, or EngineError naming ``name`` unless it is finite and > 0."""
+    try:
+        value_f = float(value)
+    except (TypeError, ValueError):
+        value_f = math.nan
     if not (value_f > 0.0 and math.isfinite(value_f)):
         raise EngineError(f"{name} = {value!r}; expected a finite value > 0")
     return value_f
 
 
 def check_gravity(gravity) -> np.ndarray:
-    arr = np.asarray(gravity, dtype=float)
+    """``gravity`` as a (3,) float array, or EngineError."""
+    try:
+        arr = np.asarray(gravity, dtype=float)
+    except (TypeError, ValueError):
+        raise EngineError(f"gravity = {gravity!r}; expected 3 finite values (m/s²)") from None
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise EngineError(f"gravity = {np.asarray(gravity).tolist()!r}; expected 3 finite values (m/s²)")
     return arr

@@ -44,8 +44,46 @@ import os
 import sys
 
 _RESOURCES = os.path.dirname(os.path.abspath(__file__))
-if _RESOURCES not in sys.path:
-    sys.path.insert(0, _RESOURCES)
+
+
+def _code_dir():
+    """Where to import robopid from: a per-user copy of resources/robopid keyed by its content.
+
+    numba caches compiled kernels next to their source files, keyed by path and time stamp;
+    a freshly extracted FMU would recompile them (seconds) in every process. The copy in
+    $ROBOPID_FMU_CACHE (default ~/.cache/robopid-fmu) keeps that cache. With
+    ROBOPID_FMU_CACHE=off, or if the copy cannot be made, the resources folder is used.
+    """
+    root = os.environ.get("ROBOPID_FMU_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "robopid-fmu")
+    if root.lower() == "off":
+        return _RESOURCES
+    try:
+        with open(os.path.join(_RESOURCES, "robopid_code.txt"), encoding="ascii") as handle:
+            key = handle.read().strip()
+        target = os.path.join(root, key)
+        if not os.path.isdir(os.path.join(target, "robopid")):
+            import shutil
+            import tempfile
+
+            os.makedirs(root, exist_ok=True)
+            staging = tempfile.mkdtemp(prefix=".tmp-", dir=root)
+            shutil.copytree(os.path.join(_RESOURCES, "robopid"), os.path.join(staging, "robopid"))
+            try:
+                os.rename(staging, target)
+            except OSError:  # another process was faster
+                shutil.rmtree(staging, ignore_errors=True)
+        return target
+    except OSError:
+        return _RESOURCES
+
+
+_CODE = _code_dir()
+for _path in (_RESOURCES, _CODE):
+    if _path in sys.path:
+        sys.path.remove(_path)
+    sys.path.insert(0, _path)
 
 # pythonfmu's loader finds the slave class by the pattern "class <Name>(Fmi2Slave):", so the
 # robopid base class is imported under that name.
@@ -96,6 +134,17 @@ def _copy_package(dest: Path) -> None:
             shutil.copy2(path, target / part)
 
 
+def _code_key(package: Path) -> str:
+    """robopid version + SHA-256 of the carried package files (names and contents)."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for path in sorted(p for p in package.rglob("*") if p.is_file()):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return f"robopid-{_version()}-{digest.hexdigest()[:16]}"
+
+
 def variable_table(kind: str, robot_dict: dict) -> list:
     """The variable table of an FMU of ``kind`` ("plant"/"controller") for a robot dict."""
     import math
@@ -141,12 +190,14 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus") -> Path:
         (stage / ROBOT_FILE).write_text(chain_to_json(model), encoding="utf-8")
         (stage / "requirements.txt").write_text(requirements_txt(), encoding="utf-8")
         _copy_package(stage)
+        (stage / "robopid_code.txt").write_text(_code_key(stage / "robopid"), encoding="ascii")
         saved_path = list(sys.path)
         try:
             with contextlib.redirect_stdout(io.StringIO()):
                 fmu = FmuBuilder.build_FMU(
                     script, dest=dest_dir / f"{name}.fmu",
-                    project_files=[stage / "robopid", stage / ROBOT_FILE, stage / "requirements.txt"],
+                    project_files=[stage / "robopid", stage / ROBOT_FILE, stage / "requirements.txt",
+                                   stage / "robopid_code.txt"],
                     canGetAndSetFMUstate=True, canSerializeFMUstate=True,
                     canHandleVariableCommunicationStepSize=True)
         except RobopidError as exc:

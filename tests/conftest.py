@@ -8,6 +8,11 @@ from pathlib import Path
 
 import pytest
 
+# A pythonfmu FMU run in-process puts its resources/ folder on sys.path and imports the copy of
+# pythonfmu embedded there (without the binaries).  Importing the installed pythonfmu first keeps
+# that copy from shadowing it, so FMUs built in-process later in the session still get binaries.
+import pythonfmu.builder  # noqa: E402,F401
+
 FMUS_SRC = Path(__file__).parent / "fmus_src"
 
 

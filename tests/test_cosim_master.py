@@ -206,12 +206,13 @@ def test_connection_checks_report_every_problem(integrator, gain):
 
 
 def test_parameter_and_record_checks(integrator):
-    system = System([Component("integ", integrator, parameters={"x1": 1.0, "x": 2.0})])
+    system = System([Component("integ", integrator, parameters={"x1": 1.0, "x": 2.0}, start_values={"steps": 3})])
     with pytest.raises(SystemCheckError) as info:
         simulate(system, Experiment(0.0, 0.1, 0.01), record=["integ.y", "nodot"])
     text = "\n".join(info.value.problems)
     assert "parameter 'x1': no such variable" in text
     assert "parameter 'x': causality is 'output'" in text
+    assert "start value 'steps': cannot be set" in text and "initial 'calculated'" in text
     assert "recorded 'integ.y'" in text and "'nodot'" in text
 
 

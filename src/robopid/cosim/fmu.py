@@ -54,6 +54,14 @@ class Variable:
     unit: str | None
     description: str | None
     start: str | None
+    initial: str | None = None  # "exact", "approx", "calculated" (FMI 2.0 default filled in) or None
+
+    @property
+    def settable_before_initialization(self) -> bool:
+        """True if a start value may be set after instantiation (input, or initial exact/approx)."""
+        return self.variability != "constant" and (
+            self.causality in ("input", "parameter") or self.initial in ("exact", "approx")
+        )
 
 
 @dataclass(frozen=True)
@@ -205,6 +213,7 @@ def _load_uncached(path: Path) -> FmuDescription:
             unit=unit or None,
             description=sv.description,
             start=sv.start,
+            initial=sv.initial or _default_initial(sv.causality or "local", sv.variability or "continuous"),
         )
     inputs = tuple(v.name for v in variables.values() if v.causality == "input")
     dependencies: dict[str, tuple[str, ...]] = {}
@@ -276,6 +285,15 @@ def _make_callbacks(log_id: int) -> fmi2CallbackFunctions:
     except (ImportError, OSError, AttributeError):  # pragma: no cover - platform without the proxy
         pass
     return callbacks
+
+
+def _default_initial(causality: str, variability: str) -> str | None:
+    """FMI 2.0 default of ``initial`` (specification, table in section 2.2.7)."""
+    if causality in ("input", "independent"):
+        return None
+    if causality == "parameter" or variability == "constant":
+        return "exact"
+    return "calculated"
 
 
 class FmiCallFailed(Exception):

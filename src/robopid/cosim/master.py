@@ -160,10 +160,11 @@ def _check_system(system: System, descriptions: Mapping[str, FmuDescription], re
                     problems.append(
                         f"component '{comp.name}' parameter '{var_name}': causality is '{var.causality}', expected 'parameter'"
                     )
-                elif var.variability == "constant" or var.causality in ("calculatedParameter", "independent"):
+                elif not var.settable_before_initialization:
                     problems.append(
-                        f"component '{comp.name}' {kind} '{var_name}': cannot be set "
-                        f"(causality '{var.causality}', variability '{var.variability}')"
+                        f"component '{comp.name}' {kind} '{var_name}': cannot be set (causality "
+                        f"'{var.causality}', variability '{var.variability}', initial '{var.initial}'; "
+                        "expected an input, a parameter or initial 'exact'/'approx')"
                     )
     problems += check_connections(system.connections, descriptions)
     for target, signal in system.stimulus_list():

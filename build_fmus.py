@@ -25,7 +25,16 @@ def main(argv=None) -> int:
     parser.add_argument("--name", help="FMU name prefix for --robot, e.g. MyArm")
     parser.add_argument("--tip", help="tip link of the chain (default: the URDF's only leaf)")
     parser.add_argument("--out", default="fmus", help="output folder (default: fmus)")
+    parser.add_argument("--docs", action="store_true",
+                        help="regenerate the variable tables in docs/fmus.md and exit")
     args = parser.parse_args(argv)
+    if args.docs:
+        from robopid.fmu.variables import update_docs_tables
+
+        doc = Path(__file__).resolve().parent / "docs" / "fmus.md"
+        doc.write_text(update_docs_tables(doc.read_text(encoding="utf-8")), encoding="utf-8")
+        print(f"updated {doc}")
+        return 0
     if (args.robot is None) != (args.name is None):
         parser.error("--robot and --name go together")
     if args.tip and not args.robot:

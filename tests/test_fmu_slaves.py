@@ -87,6 +87,15 @@ def test_markdown_table_lists_every_group():
         assert f"`{group}`" in text
 
 
+def test_docs_tables_are_generated_from_the_variable_tables():
+    from pathlib import Path
+
+    from robopid.fmu.variables import update_docs_tables
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "fmus.md").read_text(encoding="utf-8")
+    assert update_docs_tables(doc) == doc, "run: python build_fmus.py --docs"
+
+
 def test_model_description_completion_rejects_a_foreign_variable_list():
     root = ET.fromstring('<fmiModelDescription><CoSimulation/><ModelVariables>'
                          '<ScalarVariable name="x" valueReference="0"><Real/></ScalarVariable>'

@@ -294,3 +294,19 @@ def markdown_table(variables) -> str:
             start = "0, 0, -9.81"
         lines.append(f"| `{name}` | {v.causality} | {v.variability} | {v.type} | {unit} | {start} | {desc} |")
     return "\n".join(lines) + "\n"
+
+
+#: Joints used for the generic tables of docs/fmus.md.
+_DOC_JOINTS = (("joint1", "joint2", "joint3"), (REVOLUTE, REVOLUTE, REVOLUTE))
+
+
+def update_docs_tables(text: str) -> str:
+    """``text`` (docs/fmus.md) with its generated plant/controller tables replaced by fresh ones."""
+    tables = {"plant": markdown_table(plant_variables(*_DOC_JOINTS)),
+              "controller": markdown_table(controller_variables(*_DOC_JOINTS))}
+    for tag, table in tables.items():
+        pattern = re.compile(rf"(<!-- begin {tag} table[^\n]*-->\n).*?(<!-- end {tag} table -->)", re.S)
+        if not pattern.search(text):
+            raise ValueError(f"docs/fmus.md has no '<!-- begin {tag} table' marker")
+        text = pattern.sub(lambda m: m.group(1) + table + m.group(2), text)
+    return text

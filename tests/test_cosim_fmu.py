@@ -93,3 +93,17 @@ def test_extracted_once_and_again_when_the_file_changes(tmp_path, integrator):
     assert (first.unzip_dir / "modelDescription.xml").is_file()
     rewrite(integrator, copy, add={"documentation/readme.txt": b"changed"})
     assert load_fmu(copy) is not first
+
+
+def test_output_without_dependencies_attribute_depends_on_every_input(tmp_path, test_fmu_dir):
+    def strip(xml):
+        return xml.replace(' dependencies="1" dependenciesKind="fixed"', "")
+
+    fmu = rewrite(test_fmu_dir / "CosimGain.fmu", tmp_path / "NoDeps.fmu", replace=strip)
+    assert load_fmu(fmu).feedthrough_inputs("y") == ("u",)  # FMI 2.0: absent = all inputs
+
+    def empty(xml):
+        return xml.replace(' dependencies="1" dependenciesKind="fixed"', ' dependencies=""')
+
+    fmu = rewrite(test_fmu_dir / "CosimGain.fmu", tmp_path / "EmptyDeps.fmu", replace=empty)
+    assert load_fmu(fmu).feedthrough_inputs("y") == ()

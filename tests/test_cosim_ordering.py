@@ -54,3 +54,12 @@ def test_component_level_cycle_without_variable_loop_is_refused_clearly():
 def test_scheme_spelling_is_the_scenario_spelling():
     assert CouplingScheme("gauss-seidel") is CouplingScheme.GAUSS_SEIDEL
     assert CouplingScheme("jacobi") is CouplingScheme.JACOBI
+
+
+def test_connection_names_split_at_the_first_dot():
+    conn = Connection.between("plant.body.q[1]", "ctrl.q[1]", gain=2.0, offset=0.1)
+    assert (conn.from_component, conn.from_variable) == ("plant", "body.q[1]")
+    assert conn.label(3) == "connection 3 (plant.body.q[1] -> ctrl.q[1])"
+    assert conn.factor == 2.0 and Connection.between("a.y", "b.u").factor == 1.0
+    with pytest.raises(ValueError, match="expected 'component.variable', got 'nodot'"):
+        Connection.between("nodot", "b.u")

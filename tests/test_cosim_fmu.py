@@ -96,14 +96,16 @@ def test_extracted_once_and_again_when_the_file_changes(tmp_path, integrator):
 
 
 def test_output_without_dependencies_attribute_depends_on_every_input(tmp_path, test_fmu_dir):
+    import re
+
     def strip(xml):
-        return xml.replace(' dependencies="1" dependenciesKind="fixed"', "")
+        return re.sub(r' dependencies="[^"]*" dependenciesKind="[^"]*"', "", xml)
 
     fmu = rewrite(test_fmu_dir / "CosimGain.fmu", tmp_path / "NoDeps.fmu", replace=strip)
-    assert load_fmu(fmu).feedthrough_inputs("y") == ("u",)  # FMI 2.0: absent = all inputs
+    assert load_fmu(fmu).feedthrough_inputs("y") == ("u", "enable", "count_in")  # FMI 2.0: all inputs
 
     def empty(xml):
-        return xml.replace(' dependencies="1" dependenciesKind="fixed"', ' dependencies=""')
+        return re.sub(r' dependencies="[^"]*" dependenciesKind="[^"]*"', ' dependencies=""', xml)
 
     fmu = rewrite(test_fmu_dir / "CosimGain.fmu", tmp_path / "EmptyDeps.fmu", replace=empty)
     assert load_fmu(fmu).feedthrough_inputs("y") == ()

@@ -65,7 +65,8 @@ def test_model_description_mapping(integrator, gain):
     assert d.variables["u"].unit == "m/s"  # from declaredType="Velocity"
     assert d.variables["u"].causality == "input" and d.variables["steps"].type == "Integer"
     assert d.feedthrough_inputs("x") == ()
-    assert load_fmu(gain).feedthrough_inputs("y") == ("u",)
+    assert load_fmu(gain).feedthrough_inputs("y") == ("u", "enable")
+    assert load_fmu(gain).feedthrough_inputs("count_out") == ("count_in",)
     assert load_fmu(integrator) is d  # extracted once per file
 
 
@@ -349,3 +350,51 @@ def test_errors_and_results_survive_pickling(integrator):
     assert pickle.loads(pickle.dumps(loop)).cycle == ["a.y", "b.u"]
     check = SystemCheckError(["p1", "p2"])
     assert pickle.loads(pickle.dumps(check)).problems == ["p1", "p2"]
+
+
+def test_integer_and_boolean_connections(integrator, gain):
+    # integ.x = -0.5 + k h (u = 1); g1.u = x; g1.positive -> g2.enable; integ.steps -> g1.count_in
+    h, n = 0.1, 10
+    system = System(
+        [
+            Component("integ", integrator, parameters={"x0": -0.5}),
+            Component("g1", gain),
+            Component("g2", gain, parameters={"k": 3.0}),
+        ],
+        [
+            Connection.between("integ.x", "g1.u", gain=1.0),
+            Connection.between("g1.positive", "g2.enable"),
+            Connection.between("integ.steps", "g1.count_in"),
+        ],
+        stimuli={"integ.u": Constant(1.0), "g2.u": Constant(1.0)},
+    )
+    record = ["integ.x", "g1.count_out", "g1.positive", "g2.enable", "g2.y"]
+    k = np.arange(n + 1)
+    x = -0.5 + k * h
+    r = simulate(system, Experiment(0.0, n * h, h, GS), record=record)
+    np.testing.assert_allclose(r["integ.x"], x, atol=1e-12)
+    np.testing.assert_array_equal(r["g1.count_out"], k + 1)  # steps_k + 1, same instant
+    np.testing.assert_array_equal(r["g2.enable"], x > 1e-9)
+    np.testing.assert_array_equal(r["g2.y"], np.where(x > 1e-9, 3.0, 0.0))
+    r = simulate(system, Experiment(0.0, n * h, h, JACOBI), record=record)
+    np.testing.assert_array_equal(r["g1.count_out"], np.maximum(k, 1))  # one step late
+    np.testing.assert_array_equal(r["g2.enable"], np.concatenate([[False], x[:-1] > 1e-9]))
+
+
+def test_boolean_stimulus_and_discrete_connection_checks(integrator, gain):
+    system = System(
+        [Component("g", gain, parameters={"k": 2.0})],
+        stimuli={"g.u": Constant(1.5), "g.enable": Step(0.25, before=1.0, after=0.0)},
+    )
+    r = simulate(system, Experiment(0.0, 0.5, 0.05), record=["g.y", "g.enable"])
+    t = np.arange(11) * 0.05
+    np.testing.assert_array_equal(r["g.y"], np.where(t >= 0.25, 0.0, 3.0))
+    bad = System(
+        [Component("integ", integrator), Component("g", gain)],
+        [Connection.between("integ.steps", "g.count_in", gain=2.0), Connection.between("integ.steps", "g.enable")],
+    )
+    with pytest.raises(SystemCheckError) as info:
+        simulate(bad, Experiment(0.0, 0.1, 0.05))
+    text = "\n".join(info.value.problems)
+    assert "connection 0" in text and "gain/offset given on a Integer connection" in text
+    assert "connection 1" in text and "type mismatch: integ.steps is Integer, g.enable is Boolean" in text

@@ -12,7 +12,9 @@ Data transfer: zero-order hold
 ------------------------------
 Every input is set once per communication point of its component and held constant over the
 step ``[t_k, t_k + m h)`` (the FMUs here do not interpolate inputs).  A connection sets
-``u = gain * y + offset``, plus the stimuli bound to ``u`` sampled at ``t_k``.
+``u = gain * y + offset``, plus the stimuli bound to ``u`` sampled at ``t_k``.  Values are held
+as float64; an Integer/Enumeration input receives ``rint(u)``, a Boolean input ``u != 0``
+(connections between such variables carry no gain or offset, so they transfer exactly).
 
 :attr:`CouplingScheme.GAUSS_SEIDEL` — outputs brought up to date at ``t_k`` in dependency order
     At each communication point ``t_k``:
@@ -197,23 +199,68 @@ def _vr_array(vrs: Sequence[int]):
     return (ctypes.c_uint * max(len(vrs), 1))(*vrs)
 
 
-class _InputGroup:
-    """Inputs of one component set by one fmi2SetReal call: ``take(values, src) * gain + bias[k]``.
+TRANSFER_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
+"""Variable types the algorithm transfers (all values are held as float64 in its buffer)."""
 
-    When the sources are consecutive output slots, with unit gain and no bias, the call reads
-    straight from the master's value buffer (``direct``: no copy at all).
+_CALLS = {  # type -> (FmuInstance attribute for get, for set, FMI name suffix)
+    "Real": ("get_real", "set_real", "Real"),
+    "Integer": ("get_integer", "set_integer", "Integer"),
+    "Enumeration": ("get_integer", "set_integer", "Integer"),
+    "Boolean": ("get_boolean", "set_boolean", "Boolean"),
+}
+
+
+def _double_ptr(buffer, offset_items: int):
+    return ctypes.cast(ctypes.byref(buffer, 8 * offset_items), ctypes.POINTER(ctypes.c_double))
+
+
+class _ReadOp:
+    """One ``fmi2Get<Type>`` call filling consecutive slots of the value buffer.
+
+    Real values are written straight into the buffer; Integer/Boolean ones into a C int buffer
+    (``view``) that is then copied into the slots (``dest``).
     """
 
-    def __init__(self, vrs, src, gain, bias, buffer, offset_items, value_buffer, values, allow_direct=True):
+    def __init__(self, instance: FmuInstance, type_name: str, vrs, first_slot: int, value_buffer, values):
+        get_name, _, suffix = _CALLS[type_name]
+        self.fn = getattr(instance, get_name)
+        self.fname = "fmi2Get" + suffix
+        self.vr = _vr_array(vrs)
+        self.n = len(vrs)
+        if type_name == "Real":
+            self.ptr = _double_ptr(value_buffer, first_slot)
+            self.view = None
+            self.dest = None
+        else:
+            buffer = (ctypes.c_int * self.n)()
+            self.ptr = buffer
+            self.view = np.frombuffer(buffer, dtype=np.intc)
+            self.dest = values[first_slot : first_slot + self.n]
+
+
+class _InputGroup:
+    """Inputs of one component and type, set by one ``fmi2Set<Type>`` call.
+
+    ``values = take(buffer_values, src) * gain + bias[k]``; Integer inputs get ``rint(values)``,
+    Boolean inputs ``values != 0``.  When Real sources are consecutive slots with unit gain and no
+    bias, the call reads straight from the master's value buffer (``direct``: no copy).
+    """
+
+    def __init__(self, instance, type_name, vrs, src, gain, bias, value_buffer, values, allow_direct=True):
         n = len(vrs)
+        _, set_name, suffix = _CALLS[type_name]
+        self.fn = getattr(instance, set_name)
+        self.fname = "fmi2Set" + suffix
         self.n = n
         self.vr = _vr_array(vrs)
         self.src = np.asarray(src, dtype=np.intp)
         self.gain = None if np.all(np.asarray(gain) == 1.0) else np.asarray(gain, dtype=float)
         self.bias = bias  # (N+1, n) array or None (all zero)
+        self.boolean = type_name == "Boolean"
         zero_slot = len(values) - 1
         self.direct = (  # (not for a multi-rate component: its inputs must keep their value)
             allow_direct
+            and type_name == "Real"
             and n > 0
             and self.gain is None
             and bias is None
@@ -222,23 +269,32 @@ class _InputGroup:
         )
         if self.direct:
             first = int(self.src[0])
-            self.ptr = ctypes.cast(ctypes.byref(value_buffer, 8 * first), ctypes.POINTER(ctypes.c_double))
+            self.ptr = _double_ptr(value_buffer, first)
             self.values = values[first : first + n]
+            self.int_view = None
         else:
-            self.ptr = ctypes.cast(ctypes.byref(buffer, 8 * offset_items), ctypes.POINTER(ctypes.c_double))
-            self.values = (
-                np.frombuffer(buffer, dtype=np.float64, count=n, offset=8 * offset_items) if n else np.empty(0)
-            )
+            buffer = (ctypes.c_double * max(n, 1))()
+            self.values = np.frombuffer(buffer, dtype=np.float64, count=n)
+            if type_name == "Real":
+                self.ptr = _double_ptr(buffer, 0)
+                self.int_view = None
+            else:
+                int_buffer = (ctypes.c_int * max(n, 1))()
+                self.ptr = int_buffer
+                self.int_view = np.frombuffer(int_buffer, dtype=np.intc, count=n)
+            self._keep = buffer
 
 
 class _Unit:
-    """Runtime of one component: instance, value-reference arrays, buffer pointers."""
+    """Runtime of one component: instance, read operations and input groups."""
 
     def __init__(self, index, instance: FmuInstance, step_multiple: int):
         self.index = index
         self.instance = instance
         self.name = instance.name
         self.m = step_multiple
+        self.handle = instance.handle
+        self.do_step = instance.do_step
 
 
 class FixedStepAlgorithm:
@@ -251,11 +307,11 @@ class FixedStepAlgorithm:
     step_multiples : sequence of int
         Per component: steps every that many base steps.
     connections : sequence of Connection
-        Checked Real connections.
+        Checked connections (Real, Integer, Enumeration or Boolean; equal types at both ends).
     input_bias : mapping of (str, str) to ndarray, shape (N+1,)
         Per (component, input): the stimuli summed on the grid (added to the connection value).
     read_outputs : mapping of str to sequence of str
-        Per component: the Real outputs read at every communication point.
+        Per component: the outputs read at every communication point (connected or recorded).
     scheme : CouplingScheme
     start_s, step_size_s : float
     n_steps : int
@@ -293,37 +349,43 @@ class FixedStepAlgorithm:
         self._order_units = [by_name[c] for c in self.gauss_seidel_order]
         self._init_order_units = self._order_units
 
-        # --- output slots: per component [non-feedthrough | feedthrough] contiguous ---
+        # --- output slots: per component and type, [non-feedthrough | feedthrough] contiguous ---
         self.slot: dict[str, int] = {}
+        plan = []
         total = 0
-        layout = []
         for unit in self.units:
             variables = unit.instance.description.variables
             outs = list(read_outputs.get(unit.name, ()))
-            nonft = [o for o in outs if not deps[unit.name].get(o)]
-            ft = [o for o in outs if deps[unit.name].get(o)]
-            layout.append((nonft, ft))
-            for o in nonft + ft:
-                self.slot[f"{unit.name}.{o}"] = total
-                total += 1
-            unit.n_nonft, unit.n_ft = len(nonft), len(ft)
-            unit.out_vr_nonft = _vr_array([variables[o].value_reference for o in nonft])
-            unit.out_vr_ft = _vr_array([variables[o].value_reference for o in ft])
-            unit.out_vr_all = _vr_array([variables[o].value_reference for o in nonft + ft])
-            unit.ft_inputs = {i for o in ft for i in deps[unit.name][o]}
+            entries = []
+            for type_name in ("Real", "Integer", "Enumeration", "Boolean"):
+                typed = [o for o in outs if variables[o].type == type_name]
+                nonft = [o for o in typed if not deps[unit.name].get(o)]
+                ft = [o for o in typed if deps[unit.name].get(o)]
+                entries.append((type_name, nonft, ft, total))
+                for o in nonft + ft:
+                    self.slot[f"{unit.name}.{o}"] = total
+                    total += 1
+            plan.append(entries)
+            unit.ft_inputs = {i for o in outs if deps[unit.name].get(o) for i in deps[unit.name][o]}
         self.zero_slot = total
         self._buffer = (ctypes.c_double * (total + 1))()
         self.values = np.frombuffer(self._buffer, dtype=np.float64)
-        for unit in self.units:
-            first = self.slot[f"{unit.name}.{layout[unit.index][0][0]}"] if unit.n_nonft else None
-            first_ft = self.slot[f"{unit.name}.{layout[unit.index][1][0]}"] if unit.n_ft else None
-            base = first if first is not None else (first_ft if first_ft is not None else 0)
-            unit.out_ptr_all = ctypes.cast(ctypes.byref(self._buffer, 8 * base), ctypes.POINTER(ctypes.c_double))
-            unit.out_ptr_nonft = unit.out_ptr_all
-            ft_base = first_ft if first_ft is not None else 0
-            unit.out_ptr_ft = ctypes.cast(ctypes.byref(self._buffer, 8 * ft_base), ctypes.POINTER(ctypes.c_double))
+        for unit, entries in zip(self.units, plan):
+            inst = unit.instance
+            variables = inst.description.variables
+            unit.reads_nonft, unit.reads_ft, unit.reads_all = [], [], []
+            for type_name, nonft, ft, first in entries:
+                vr = [variables[o].value_reference for o in nonft + ft]
+                if nonft:
+                    unit.reads_nonft.append(_ReadOp(inst, type_name, vr[: len(nonft)], first, self._buffer, self.values))
+                if ft:
+                    unit.reads_ft.append(
+                        _ReadOp(inst, type_name, vr[len(nonft):], first + len(nonft), self._buffer, self.values)
+                    )
+                if vr:
+                    unit.reads_all.append(_ReadOp(inst, type_name, vr, first, self._buffer, self.values))
 
-        # --- inputs: per component [feedthrough-relevant | other] contiguous ---
+        # --- inputs: per component and type: feedthrough-relevant / other / all ---
         source_of = {(c.to_component, c.to_variable): c for c in connections}
         driven: dict[str, list[str]] = {u.name: [] for u in self.units}
         for comp, var in list(source_of) + list(input_bias):
@@ -333,51 +395,45 @@ class FixedStepAlgorithm:
         self.input_view: dict[str, tuple[np.ndarray, int]] = {}  # "c.u" -> (values set, position)
         for unit in self.units:
             variables = unit.instance.description.variables
-            names_in = driven[unit.name]
-            ft_in = [i for i in names_in if i in unit.ft_inputs]
-            other_in = [i for i in names_in if i not in unit.ft_inputs]
-            ordered = ft_in + other_in
-            unit.in_buffer = (ctypes.c_double * max(len(ordered), 1))()
-            groups = []
-            for names_g, offset_items in ((ft_in, 0), (other_in, len(ft_in)), (ordered, 0)):
-                vrs, src, gain = [], [], []
-                bias = np.zeros((grid_len, len(names_g))) if names_g else None
-                has_bias = False
-                for j, name in enumerate(names_g):
-                    vrs.append(variables[name].value_reference)
-                    conn = source_of.get((unit.name, name))
-                    if conn is not None:
-                        src.append(self.slot[conn.source])
-                        gain.append(conn.factor)
-                        if conn.offset:
-                            bias[:, j] += conn.offset
+            unit.sets_ft, unit.sets_other, unit.sets_all = [], [], []
+            for type_name in ("Real", "Integer", "Enumeration", "Boolean"):
+                names_in = [i for i in driven[unit.name] if variables[i].type == type_name]
+                ft_in = [i for i in names_in if i in unit.ft_inputs]
+                other_in = [i for i in names_in if i not in unit.ft_inputs]
+                for names_g, target in ((ft_in, unit.sets_ft), (other_in, unit.sets_other), (ft_in + other_in, unit.sets_all)):
+                    if not names_g:
+                        continue
+                    vrs, src, gain = [], [], []
+                    bias = np.zeros((grid_len, len(names_g)))
+                    has_bias = False
+                    for j, name in enumerate(names_g):
+                        vrs.append(variables[name].value_reference)
+                        conn = source_of.get((unit.name, name))
+                        if conn is not None:
+                            src.append(self.slot[conn.source])
+                            gain.append(conn.factor)
+                            if conn.offset:
+                                bias[:, j] += conn.offset
+                                has_bias = True
+                        else:
+                            src.append(self.zero_slot)
+                            gain.append(1.0)
+                        extra = input_bias.get((unit.name, name))
+                        if extra is not None:
+                            bias[:, j] += extra
                             has_bias = True
-                    else:
-                        src.append(self.zero_slot)
-                        gain.append(1.0)
-                    extra = input_bias.get((unit.name, name))
-                    if extra is not None:
-                        bias[:, j] += extra
-                        has_bias = True
-                groups.append(
-                    _InputGroup(vrs, src, gain, bias if has_bias else None, unit.in_buffer, offset_items,
-                                self._buffer, self.values, allow_direct=unit.m == 1)
-                )
-            unit.in_ft, unit.in_other, unit.in_all = groups
-            used = [unit.in_all] if self.scheme is CouplingScheme.JACOBI else [unit.in_ft, unit.in_other]
-            names_by_group = [ordered] if self.scheme is CouplingScheme.JACOBI else [ft_in, other_in]
-            for group, group_names in zip(used, names_by_group):
-                for pos, name in enumerate(group_names):
-                    self.input_view[f"{unit.name}.{name}"] = (group.values, pos)
-            unit.handle = unit.instance.handle
-            unit.get_real = unit.instance.get_real
-            unit.set_real = unit.instance.set_real
-            unit.do_step = unit.instance.do_step
+                    group = _InputGroup(unit.instance, type_name, vrs, src, gain, bias if has_bias else None,
+                                        self._buffer, self.values, allow_direct=unit.m == 1)
+                    target.append(group)
+                    used = (target is unit.sets_all) == (self.scheme is CouplingScheme.JACOBI)
+                    if used:
+                        for pos, name in enumerate(names_g):
+                            self.input_view[f"{unit.name}.{name}"] = (group.values, pos)
             unit.size = self.step_size_s * unit.m
-        self._readers_nonft = [u for u in self.units if u.n_nonft]
-        self._readers_all = [u for u in self.units if u.n_nonft + u.n_ft]
-        self._setters_other = [u for u in self.units if u.in_other.n]
-        self._setters_all = [u for u in self.units if u.in_all.n]
+        self._readers_nonft = [u for u in self.units if u.reads_nonft]
+        self._readers_all = [u for u in self.units if u.reads_all]
+        self._setters_other = [u for u in self.units if u.sets_other]
+        self._setters_all = [u for u in self.units if u.sets_all]
 
     # -----------------------------------------------------------------------------------------
 
@@ -385,17 +441,28 @@ class FixedStepAlgorithm:
         unit.instance.failed = unit.instance.failed or status >= 3
         raise CosimError(unit.name, function, time_s, status, list(unit.instance.log_messages))
 
-    def _set(self, unit: _Unit, group: _InputGroup, k: int, t: float) -> None:
-        if not group.direct:
-            vals = group.values
-            self.values.take(group.src, out=vals)
-            if group.gain is not None:
-                vals *= group.gain
-            if group.bias is not None:
-                vals += group.bias[k]
-        status = unit.set_real(unit.handle, group.vr, group.n, group.ptr)
-        if status > 1:
-            self._fail(unit, "fmi2SetReal", status, t)
+    def _set(self, unit: _Unit, groups: Sequence[_InputGroup], k: int) -> None:
+        for group in groups:
+            if not group.direct:
+                vals = group.values
+                self.values.take(group.src, out=vals)
+                if group.gain is not None:
+                    vals *= group.gain
+                if group.bias is not None:
+                    vals += group.bias[k]
+                if group.int_view is not None:
+                    group.int_view[:] = (vals != 0) if group.boolean else np.rint(vals)
+            status = group.fn(unit.handle, group.vr, group.n, group.ptr)
+            if status > 1:
+                self._fail(unit, group.fname, status, self.start_s + k * self.step_size_s)
+
+    def _read(self, unit: _Unit, ops: Sequence[_ReadOp], k: int) -> None:
+        for op in ops:
+            status = op.fn(unit.handle, op.vr, op.n, op.ptr)
+            if status > 1:
+                self._fail(unit, op.fname, status, self.start_s + k * self.step_size_s)
+            if op.view is not None:
+                op.dest[:] = op.view
 
     def update_gauss_seidel(self, k: int, order: Sequence[_Unit] | None = None) -> None:
         """Phases 1-3 of Gauss-Seidel at step ``k`` for the components communicating at ``k``.
@@ -406,31 +473,24 @@ class FixedStepAlgorithm:
         last = k == self.n_steps
         for unit in self._readers_nonft:
             if k % unit.m == 0 or last:
-                status = unit.get_real(unit.handle, unit.out_vr_nonft, unit.n_nonft, unit.out_ptr_nonft)
-                if status > 1:
-                    self._fail(unit, "fmi2GetReal", status, self.start_s + k * self.step_size_s)
+                self._read(unit, unit.reads_nonft, k)
         for unit in order:
             if k % unit.m == 0 or last:
-                if unit.in_ft.n:
-                    self._set(unit, unit.in_ft, k, self.start_s + k * self.step_size_s)
-                status = unit.get_real(unit.handle, unit.out_vr_ft, unit.n_ft, unit.out_ptr_ft)
-                if status > 1:
-                    self._fail(unit, "fmi2GetReal", status, self.start_s + k * self.step_size_s)
+                self._set(unit, unit.sets_ft, k)
+                self._read(unit, unit.reads_ft, k)
         for unit in self._setters_other:
             if k % unit.m == 0 or last:
-                self._set(unit, unit.in_other, k, self.start_s + k * self.step_size_s)
+                self._set(unit, unit.sets_other, k)
 
     def update_jacobi(self, k: int) -> None:
         """Read all outputs, then set all inputs, for the components communicating at ``k``."""
         last = k == self.n_steps
         for unit in self._readers_all:
             if k % unit.m == 0 or last:
-                status = unit.get_real(unit.handle, unit.out_vr_all, unit.n_nonft + unit.n_ft, unit.out_ptr_all)
-                if status > 1:
-                    self._fail(unit, "fmi2GetReal", status, self.start_s + k * self.step_size_s)
+                self._read(unit, unit.reads_all, k)
         for unit in self._setters_all:
             if k % unit.m == 0 or last:
-                self._set(unit, unit.in_all, k, self.start_s + k * self.step_size_s)
+                self._set(unit, unit.sets_all, k)
 
     def initialize_propagation(self) -> None:
         """Propagate outputs to inputs at t0 (in initialization mode), Gauss-Seidel order.
@@ -484,4 +544,4 @@ class FixedStepAlgorithm:
             record(n)
 
 
-__all__ = ["CouplingScheme", "FixedStepAlgorithm", "feedthrough_order"]
+__all__ = ["CouplingScheme", "FixedStepAlgorithm", "feedthrough_order", "TRANSFER_TYPES"]

@@ -13,8 +13,8 @@ from typing import Iterable, Mapping
 
 from robopid.cosim.fmu import FmuDescription
 
-SUPPORTED_TYPES = ("Real",)
-"""Variable types the master transfers over connections and stimuli."""
+SUPPORTED_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
+"""Variable types the master transfers over connections and stimuli (gain/offset: Real only)."""
 
 
 def split_name(qualified: str) -> tuple[str, str]:
@@ -87,8 +87,8 @@ def check_connections(
     """All problems of ``connections`` against the components' model descriptions.
 
     Checks: unknown component or variable, source not an output, destination not an input,
-    type mismatch, unsupported type, declared units that differ without a gain, an input
-    driven by two connections.
+    type mismatch, unsupported type (String), gain/offset on a non-Real connection, declared
+    units that differ without a gain, an input driven by two connections.
 
     Returns
     -------
@@ -133,6 +133,10 @@ def check_connections(
             elif source.type not in SUPPORTED_TYPES:
                 problems.append(
                     f"{label}: type {source.type} is not supported on connections (only {', '.join(SUPPORTED_TYPES)})"
+                )
+            elif source.type != "Real" and (conn.gain is not None or conn.offset != 0):
+                problems.append(
+                    f"{label}: gain/offset given on a {source.type} connection (linear transformations are for Real only)"
                 )
             if (
                 conn.gain is None

@@ -73,6 +73,8 @@ class FmuDescription:
     path : Path
         The FMU file.
     model_identifier, guid, model_name : str
+    generation_tool : str or None
+        ``generationTool`` of the modelDescription (e.g. ``"PythonFMU 0.7.0"``).
     variables : mapping of str to Variable
         By variable name.
     output_dependencies : mapping of str to tuple of str
@@ -86,6 +88,7 @@ class FmuDescription:
     model_identifier: str
     guid: str
     model_name: str
+    generation_tool: str | None
     variables: Mapping[str, Variable]
     output_dependencies: Mapping[str, tuple[str, ...]]
     unzip_dir: Path = field(repr=False)
@@ -239,6 +242,7 @@ def _load_uncached(path: Path) -> FmuDescription:
         model_identifier=identifier,
         guid=md.guid,
         model_name=md.modelName,
+        generation_tool=md.generationTool,
         variables=variables,
         output_dependencies=dependencies,
         unzip_dir=unzip_dir,
@@ -339,15 +343,15 @@ class FmuInstance:
             _log_targets.pop(self._log_id, None)
             raise FmiCallFailed("fmi2Instantiate", 3) from None
         self._instantiated = True
-        functions = self.slave._functions
         self.handle = self.slave.component
-        self.get_real = functions["fmi2GetReal"]
-        self.set_real = functions["fmi2SetReal"]
-        self.get_integer = functions["fmi2GetInteger"]
-        self.set_integer = functions["fmi2SetInteger"]
-        self.get_boolean = functions["fmi2GetBoolean"]
-        self.set_boolean = functions["fmi2SetBoolean"]
-        self.do_step = functions["fmi2DoStep"]
+        fast = self.slave._functions  # fmpy's ctypes functions (argtypes set), called directly
+        self.get_real = fast["fmi2GetReal"]
+        self.set_real = fast["fmi2SetReal"]
+        self.get_integer = fast["fmi2GetInteger"]
+        self.set_integer = fast["fmi2SetInteger"]
+        self.get_boolean = fast["fmi2GetBoolean"]
+        self.set_boolean = fast["fmi2SetBoolean"]
+        self.do_step = fast["fmi2DoStep"]
 
     def call(self, function: str, *args):
         """Call an fmpy ``FMU2Slave`` method; raise FmiCallFailed(function, status) on failure."""

@@ -183,7 +183,9 @@ def _check_system(system: System, descriptions: Mapping[str, FmuDescription], re
         elif var is None:
             problems.append(f"{label}: component '{comp}' has no variable '{var_name}'")
         elif var.causality != "input" or var.type not in SUPPORTED_TYPES:
-            problems.append(f"{label}: must be a Real input, is a {var.type} {var.causality}")
+            problems.append(
+                f"{label}: must be an input of type {', '.join(SUPPORTED_TYPES)}, is a {var.type} {var.causality}"
+            )
     for name in record:
         try:
             comp, var_name = split_name(name)
@@ -345,7 +347,7 @@ def simulate(
     if problems:
         raise SystemCheckError(problems)
 
-    # Real outputs read at every communication point: connected sources and recorded outputs.
+    # Outputs read at every communication point: connected sources and recorded outputs.
     read_outputs: dict[str, list[str]] = {c.name: [] for c in system.components}
     for conn in system.connections:
         if conn.from_variable not in read_outputs[conn.from_component]:
@@ -353,7 +355,7 @@ def simulate(
     for name in record:
         comp, var_name = split_name(name)
         var = descriptions[comp].variables[var_name]
-        if var.causality == "output" and var.type == "Real" and var_name not in read_outputs[comp]:
+        if var.causality == "output" and var.type in SUPPORTED_TYPES and var_name not in read_outputs[comp]:
             read_outputs[comp].append(var_name)
     names = [c.name for c in system.components]
     deps = {n: descriptions[n].output_dependencies for n in names}

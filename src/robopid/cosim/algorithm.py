@@ -68,9 +68,6 @@ from robopid.cosim.connections import Connection
 from robopid.cosim.errors import AlgebraicLoopError, CosimConfigError, CosimError
 from robopid.cosim.fmu import FmuInstance
 
-_c_uint_p = ctypes.POINTER(ctypes.c_uint)
-
-
 class CouplingScheme(enum.Enum):
     """How inputs are computed at a communication point (see the module docstring).
 
@@ -400,12 +397,19 @@ class FixedStepAlgorithm:
                 names_in = [i for i in driven[unit.name] if variables[i].type == type_name]
                 ft_in = [i for i in names_in if i in unit.ft_inputs]
                 other_in = [i for i in names_in if i not in unit.ft_inputs]
-                for names_g, target in ((ft_in, unit.sets_ft), (other_in, unit.sets_other), (ft_in + other_in, unit.sets_all)):
+                groups = [(ft_in, unit.sets_ft), (other_in, unit.sets_other)]  # (also initialization)
+                if self.scheme is CouplingScheme.JACOBI:
+                    groups.append((ft_in + other_in, unit.sets_all))
+                for names_g, target in groups:
                     if not names_g:
                         continue
                     vrs, src, gain = [], [], []
-                    bias = np.zeros((grid_len, len(names_g)))
-                    has_bias = False
+                    biased = [
+                        j for j, name in enumerate(names_g)
+                        if (unit.name, name) in input_bias
+                        or getattr(source_of.get((unit.name, name)), "offset", 0.0)
+                    ]
+                    bias = np.zeros((grid_len, len(names_g))) if biased else None
                     for j, name in enumerate(names_g):
                         vrs.append(variables[name].value_reference)
                         conn = source_of.get((unit.name, name))
@@ -414,15 +418,13 @@ class FixedStepAlgorithm:
                             gain.append(conn.factor)
                             if conn.offset:
                                 bias[:, j] += conn.offset
-                                has_bias = True
                         else:
                             src.append(self.zero_slot)
                             gain.append(1.0)
                         extra = input_bias.get((unit.name, name))
                         if extra is not None:
                             bias[:, j] += extra
-                            has_bias = True
-                    group = _InputGroup(unit.instance, type_name, vrs, src, gain, bias if has_bias else None,
+                    group = _InputGroup(unit.instance, type_name, vrs, src, gain, bias,
                                         self._buffer, self.values, allow_direct=unit.m == 1)
                     target.append(group)
                     used = (target is unit.sets_all) == (self.scheme is CouplingScheme.JACOBI)

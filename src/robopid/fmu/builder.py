@@ -47,22 +47,30 @@ _RESOURCES = os.path.dirname(os.path.abspath(__file__))
 
 
 def _code_dir():
-    """Where to import robopid from: a per-user copy of resources/robopid keyed by its content.
+    """Where to import robopid from: resources/, or (opt-in) a per-user copy keyed by content.
 
     numba caches compiled kernels next to their source files, keyed by path and time stamp;
-    a freshly extracted FMU would recompile them (seconds) in every process. The copy in
-    $ROBOPID_FMU_CACHE (default ~/.cache/robopid-fmu) keeps that cache. With
-    ROBOPID_FMU_CACHE=off, or if the copy cannot be made, the resources folder is used.
+    a freshly extracted FMU recompiles them (seconds) in every process. With
+    ROBOPID_FMU_CACHE=DIR the code is imported from a content-keyed copy in DIR, which keeps
+    that cache (experimental, see docs/fmus.md). Default (off), or if the copy cannot be made:
+    the resources folder.
     """
-    root = os.environ.get("ROBOPID_FMU_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-        "robopid-fmu")
-    if root.lower() == "off":
-        return _RESOURCES
+    root = os.environ.get("ROBOPID_FMU_CACHE", "off")
+    if root.lower() == "off":  # default: kernels loaded from numba's on-disk cache inside a
+        return _RESOURCES      # pythonfmu host were seen to corrupt the heap at process exit
     try:
         with open(os.path.join(_RESOURCES, "robopid_code.txt"), encoding="ascii") as handle:
             key = handle.read().strip()
-        target = os.path.join(root, key)
+        # compiled code must not be shared between Python / numpy / numba versions
+        from importlib import metadata
+
+        versions = []
+        for package in ("numpy", "numba"):
+            try:
+                versions.append(package + metadata.version(package))
+            except Exception:  # missing: instantiation reports it
+                versions.append(package + "-missing")
+        target = os.path.join(root, "-".join([key, sys.implementation.cache_tag] + versions))
         if not os.path.isdir(os.path.join(target, "robopid")):
             import shutil
             import tempfile

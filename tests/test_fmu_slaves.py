@@ -217,3 +217,27 @@ def test_controller_bad_mode_is_named(resources):
     _set(slave, {"mode": 5})
     with pytest.raises(ValueError, match="mode = 5"):
         slave.exit_initialization_mode()
+
+
+# -- build_fmus.py errors (no FMU is built) ---------------------------------------------------
+def _build_cli(*args):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    return subprocess.run([sys.executable, str(root / "build_fmus.py"), *args], capture_output=True,
+                          text=True, timeout=120, cwd=str(root))
+
+
+def test_build_cli_names_a_missing_or_bad_urdf(tmp_path):
+    missing = tmp_path / "nowhere.urdf"
+    proc = _build_cli("--robot", str(missing), "--name", "X", "--out", str(tmp_path))
+    assert proc.returncode == 1 and str(missing) in proc.stderr
+    bad = tmp_path / "bad.urdf"
+    bad.write_text('<robot name="bad"><link name="a"/></robot>')
+    proc = _build_cli("--robot", str(bad), "--name", "X", "--out", str(tmp_path))
+    assert proc.returncode == 1 and str(bad) in proc.stderr and "no moving joint" in proc.stderr
+    proc = _build_cli("--robot", str(bad), "--name", "9x", "--out", str(tmp_path))
+    assert proc.returncode == 1 and "'9x'" in proc.stderr
+    assert not list(tmp_path.glob("*.fmu"))

@@ -125,7 +125,7 @@ def _version() -> str:
 def _check_name(name: str) -> str:
     if not (isinstance(name, str) and name.isidentifier() and name.isascii()):
         raise FmuBuildError(f"FMU name {name!r} must be an ASCII identifier (letters, digits, _), "
-                            f"e.g. 'MyArmPlant'")
+                            f"e.g. 'MyArm'")
     return name
 
 

@@ -40,8 +40,9 @@ as float64; an Integer/Enumeration input receives ``rint(u)``, a Boolean input `
     At each ``t_k``: read all outputs of every component (as left by its previous
     ``fmi2DoStep``), then set all inputs from those values and step every component.  This is
     the semantics of fmpy's SSP loop (``fmpy.ssp.simulation.simulate_ssp``: after all
-    ``doStep`` calls, outputs are copied to the connected inputs of the next step).  An output
-    with direct feedthrough is *not* re-evaluated after its inputs change, so every
+    ``doStep`` calls, outputs are copied to the connected inputs of the next step), except that
+    the first step uses the outputs after initialization where fmpy's connectors start at 0.0.
+    An output with direct feedthrough is *not* re-evaluated after its inputs change, so every
     feedthrough path adds one communication step of delay: with a plant ``q`` and a feedthrough
     controller, the plant steps over ``[t_k, t_{k+1})`` with ``tau`` computed from ``q(t_{k-1})``.
     Algebraic loops need no special treatment (each is broken by that delay).

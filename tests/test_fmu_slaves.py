@@ -241,3 +241,22 @@ def test_build_cli_names_a_missing_or_bad_urdf(tmp_path):
     proc = _build_cli("--robot", str(bad), "--name", "9x", "--out", str(tmp_path))
     assert proc.returncode == 1 and "'9x'" in proc.stderr
     assert not list(tmp_path.glob("*.fmu"))
+
+
+def test_plant_adaptive_and_rk4_integrators_agree(resources):
+    values = {"q0[2]": Q0[1], "tau[1]": 0.5, "tau[3]": -0.2}
+    rk4 = _plant(resources, **values)
+    adaptive = _plant(resources, integrator=2, tolerance=1e-11, **values)
+    for k in range(50):
+        rk4.do_step(k * 2e-3, 2e-3)
+        adaptive.do_step(k * 2e-3, 2e-3)
+    assert np.max(np.abs(_get(rk4, _names("q", 3)) - _get(adaptive, _names("q", 3)))) < 1e-9
+
+
+def test_plant_friction_enters_the_acceleration(resources, robot):
+    slave = _plant(resources, **{"qd0[1]": 0.7, "viscous_friction[1]": 0.3, "coulomb_friction[2]": 0.2,
+                                 "qd0[2]": -0.05})
+    qd = np.array([0.7, -0.05, 0.0])
+    friction = np.array([-0.3 * 0.7, -0.2 * math.tanh(-0.05 / 1e-3), 0.0])
+    expected = robot.forward_dynamics(np.zeros(3), qd, friction)
+    assert np.allclose(_get(slave, _names("qdd", 3)), expected, rtol=1e-12, atol=1e-12)

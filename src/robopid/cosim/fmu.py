@@ -300,6 +300,26 @@ def _default_initial(causality: str, variability: str) -> str | None:
     return "calculated"
 
 
+def _release_pythonfmu_state(library) -> None:
+    """Work around pythonfmu 0.7's exit-time heap corruption (double release of its PyState).
+
+    pythonfmu's binary keeps a static ``std::shared_ptr<PyState>`` and a library destructor
+    that assigns ``nullptr`` to it (exported as ``finalizePythonInterpreter``).  At process exit
+    the static is destroyed first, then the destructor releases the already freed control block
+    again — "corrupted double-linked list" aborts at exit (seen with valgrind: invalid read in
+    ``finalizePythonInterpreter`` from ``_dl_fini``).  Calling that function while the process is
+    alive empties the static in an orderly way (instances still alive keep their own reference;
+    the next instantiation makes a new one), so the exit-time destructor has nothing to release.
+    """
+    try:
+        release = library.finalizePythonInterpreter
+    except AttributeError:  # not a pythonfmu FMU
+        return
+    release.argtypes = []
+    release.restype = None
+    release()
+
+
 class FmiCallFailed(Exception):
     """Internal: an FMI function returned discard/error/fatal (converted to CosimError by the master)."""
 
@@ -396,6 +416,7 @@ class FmuInstance:
             self.slave.fmi2FreeInstance(self.slave.component)
         except Exception:  # noqa: BLE001
             pass
+        _release_pythonfmu_state(self.slave.dll)
         _log_targets.pop(self._log_id, None)
 
 

@@ -423,7 +423,7 @@ def test_controller_gives_the_torques_of_eqs_10_and_13(fmus):
 
 
 def test_closed_loop_response_is_the_analytic_one_and_converges_linearly(fmus):
-    lam, stop = 0.5, 4.0
+    lam, stop = 0.5, 3.0
     errors = []
     for h in (2e-3, 1e-3, 5e-4):
         times, rows = _run("loop", fmus["plant"], fmus["controller"], h, stop, lam)

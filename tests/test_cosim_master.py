@@ -251,7 +251,12 @@ def test_noise_is_added_to_the_connection_and_reproducible(integrator, gain):
 def test_mid_run_error_keeps_partial_results_and_names_everything(integrator, gain, monkeypatch):
     closed = []
     original_close = FmuInstance.close
-    monkeypatch.setattr(FmuInstance, "close", lambda self: (closed.append(self.name), original_close(self))[1])
+
+    def close(self, abandon=False):
+        closed.append(self.name)
+        original_close(self, abandon)
+
+    monkeypatch.setattr(FmuInstance, "close", close)
     h = 0.1
     system = closed_loop(integrator, gain, 1.0)
     system = System(
@@ -310,30 +315,41 @@ def test_time_comes_from_a_step_counter(integrator):
 
 
 def test_initialization_error_names_component_and_function(integrator, gain, monkeypatch):
-    # pythonfmu slaves cannot fail in initialization without crashing the process (an exception
-    # in a slave method segfaults pythonfmu 0.7), so the failing FMI call is injected here.
-    closed = []
+    calls = []
     original_close = FmuInstance.close
-    original_call = FmuInstance.call
-    monkeypatch.setattr(FmuInstance, "close", lambda self: (closed.append(self.name), original_close(self))[1])
 
-    def call(self, function, *args):
-        if self.name == "integ" and function == "exitInitializationMode":
-            self.log_messages.append("[ERROR] injected failure")
-            self.failed = True
-            raise FmiCallFailed("fmi2ExitInitializationMode", 3)
-        return original_call(self, function, *args)
+    def close(self, abandon=False):
+        calls.append((self.name, abandon or self.fatal))
+        original_close(self, abandon)
 
-    monkeypatch.setattr(FmuInstance, "call", call)
-    system = System([Component("gain", gain), Component("integ", integrator)])
+    monkeypatch.setattr(FmuInstance, "close", close)
+    system = System([Component("gain", gain), Component("integ", integrator, parameters={"x0": float("nan")})])
     with pytest.raises(CosimError) as info:
         simulate(system, Experiment(0.0, 1.0, 0.1))
     err = info.value
     assert err.component == "integ" and err.function == "fmi2ExitInitializationMode"
-    assert err.time_s == 0.0 and err.status == 3
-    assert err.log_messages == ["[ERROR] injected failure"]
+    assert err.time_s == 0.0 and err.status == 4  # pythonfmu reports the exception as fatal
+    assert any("x0 is NaN" in m for m in err.log_messages)
     assert len(err.partial_results) == 0
-    assert sorted(closed) == ["gain", "integ"]
+    # after fmi2Fatal no FMI call may follow for that FMU: abandoned; the gain is freed normally
+    assert sorted(calls) == [("gain", False), ("integ", True)]
+
+
+def test_injected_error_in_set_values_is_reported(integrator, monkeypatch):
+    original_call = FmuInstance.call
+
+    def call(self, function, *args):
+        if function == "setReal":
+            self.log_messages.append("[ERROR] injected failure")
+            self.note_failure(3)
+            raise FmiCallFailed("fmi2SetReal", 3)
+        return original_call(self, function, *args)
+
+    monkeypatch.setattr(FmuInstance, "call", call)
+    with pytest.raises(CosimError) as info:
+        simulate(System([Component("integ", integrator, parameters={"x0": 1.0})]), Experiment(0.0, 1.0, 0.1))
+    assert (info.value.component, info.value.function, info.value.status) == ("integ", "fmi2SetReal", 3)
+    assert info.value.log_messages == ["[ERROR] injected failure"]
 
 
 def test_errors_and_results_survive_pickling(integrator):

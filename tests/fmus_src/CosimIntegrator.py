@@ -1,7 +1,7 @@
 """Test FMU: explicit-Euler integrator x_{k+1} = x_k + h*u_k (no direct feedthrough).
 
-Fails (do_step returns False after logging an error) once the step starts at t > fail_time.
-(It never raises: pythonfmu 0.7 crashes the process after an exception in a slave method.)
+Fails (do_step returns False after logging an error) once the step starts at t > fail_time,
+and raises in exit_initialization_mode when x0 is NaN (fmi2Fatal).
 """
 
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
@@ -41,6 +41,11 @@ class CosimIntegrator(CosimTestSlave):
     def _set_x0(self, value):
         self.x0 = value
         self.x = value
+
+    def exit_initialization_mode(self):
+        if self.x0 != self.x0:  # pythonfmu turns the exception into fmi2Fatal
+            self.log("x0 is NaN", Fmi2Status.error)
+            raise ValueError("x0 is NaN")
 
     def do_step(self, current_time, step_size):
         if current_time > self.fail_time:

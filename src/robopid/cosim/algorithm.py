@@ -441,7 +441,7 @@ class FixedStepAlgorithm:
     # -----------------------------------------------------------------------------------------
 
     def _fail(self, unit: _Unit, function: str, status: int, time_s: float):
-        unit.instance.failed = unit.instance.failed or status >= 3
+        unit.instance.note_failure(status)
         raise CosimError(unit.name, function, time_s, status, list(unit.instance.log_messages))
 
     def _set(self, unit: _Unit, groups: Sequence[_InputGroup], k: int) -> None:

@@ -341,7 +341,8 @@ class FmuInstance:
         self.description = description
         self.name = instance_name
         self.log_messages: collections.deque[str] = collections.deque(maxlen=LOG_BUFFER_SIZE)
-        self.failed = False
+        self.failed = False  # returned fmi2Error or fmi2Fatal: no fmi2Terminate any more
+        self.fatal = False  # returned fmi2Fatal: no FMI call at all any more (FMI 2.0, 2.1.3)
         self._log_id = next(_log_ids)
         _log_targets[self._log_id] = self.log_messages
         self._callbacks = _make_callbacks(self._log_id)
@@ -378,8 +379,13 @@ class FmuInstance:
         try:
             return getattr(self.slave, function)(*args)
         except fmpy.fmi1.FMICallException as exc:
-            self.failed = True
+            self.note_failure(exc.status)
             raise FmiCallFailed(exc.function, exc.status) from None
+
+    def note_failure(self, status: int) -> None:
+        """Remember an FMI status > warning: error/fatal restrict what may still be called."""
+        self.failed = self.failed or status >= 3
+        self.fatal = self.fatal or status >= 4
 
     def set_values(self, values: Mapping[str, object]) -> None:
         """Set start values / parameters by name (Real, Integer, Enumeration, Boolean, String)."""
@@ -399,11 +405,19 @@ class FmuInstance:
             else:
                 self.call("setString", vrs, [str(v) for v in vals])
 
-    def close(self) -> None:
-        """Terminate (unless failed) and free the instance (library stays loaded); never raises."""
+    def close(self, abandon: bool = False) -> None:
+        """Terminate (unless failed) and free the instance (library stays loaded); never raises.
+
+        With ``abandon`` (or after fmi2Fatal) nothing is called: FMI 2.0 forbids every further
+        call after fmi2Fatal, for all instances of that FMU (and pythonfmu 0.7 would release its
+        Python objects a second time in fmi2FreeInstance).  The instance is leaked.
+        """
         if not self._instantiated:
             return
         self._instantiated = False
+        if abandon or self.fatal:
+            _log_targets.pop(self._log_id, None)
+            return
         if not self.failed:
             try:
                 self.slave.terminate()

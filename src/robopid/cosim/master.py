@@ -425,8 +425,9 @@ def simulate(
         logs = list(instance.log_messages) if instance is not None else []
         raise CosimError(current or "?", exc.function, experiment.start_s, exc.status, logs, recorder.results()) from None
     finally:
+        fatal_models = {id(i.description) for i in instances if i.fatal}
         for instance in instances:
-            instance.close()
+            instance.close(abandon=id(instance.description) in fatal_models)
 
 
 def _step_callback(observers, progress, n_steps):

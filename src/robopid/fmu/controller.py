@@ -1,13 +1,22 @@
 """Controller slave: computed torque (eq 10) + λ-PID (eq 13) as an FMI 2.0 CS slave.
 
-A thin adapter around :class:`robopid.control.computed_torque.ComputedTorqueController`.
+A thin adapter around :class:`robopid.control.computed_torque.ComputedTorqueController`; per
+step it calls the controller's fused compiled kernels (:mod:`robopid.control.kernels`) directly
+on preallocated arrays.
 
 Timing (no hidden delay): the outputs ``tau``, ``u`` are computed lazily from the inputs set at
 the current communication point — setting ``q``, ``qd`` or ``q_ref`` marks them stale, the next
 ``fmi2GetReal`` recomputes them — so a master that sets the inputs and reads the outputs at
 ``t_k`` gets ``tau(t_k)`` without a step (direct feedthrough, declared in ModelStructure).
 ``fmi2DoStep(t_k, h)`` advances the filter and integral over ``[t_k, t_k + h]`` with the
-inputs at ``t_k`` held (exact discretisation for that step).
+inputs at ``t_k`` held (exact discretisation for that step). The law is evaluated once per
+state and input: doStep reuses the output already computed at ``t_k`` for bit-identical inputs.
+
+Hot path (per macro step): the input setters write into one float64 array ``[q, qd, q_ref]``
+(``self.values["q"]`` etc. are views of it) and raise a dirty flag; the output getters index a
+list refreshed by one kernel call when the flag is up; doStep is one kernel call. Inputs are
+checked for finiteness inside the kernels, once per call; a bad one is named (``q[2] (joint 2)
+is nan``) in the error.
 
 Bumpless start: when initialization ends, the filter and integral states are set from the
 inputs present then (the measured state and the set point), so the loop is at rest at the
@@ -22,6 +31,9 @@ from .robot_json import joint_summary
 from .slave_base import TableSlave
 from .variables import MODES, controller_variables
 
+#: Position of each input group in the input array, in units of n.
+_INPUT_SLOT = {"q": 0, "qd": 1, "q_ref": 2}
+
 
 class ControllerSlave(TableSlave):
     """The controller FMU (see docs/fmus.md for its variables)."""
@@ -31,24 +43,30 @@ class ControllerSlave(TableSlave):
                    "lambda-tuned PID outer loop (eqs 13, 25)")
 
     def __init__(self, **kwargs):
+        self._stale = True
         super().__init__(**kwargs)
         import numpy as np
 
+        from ..control import kernels
         from ..control.computed_torque import ComputedTorqueController
         from ..control.tuning import lambda_tuning
         from ..dynamics.rodrigues import Robot
         from .robot_json import chain_from_dict
 
         self._np = np
+        self._kernels = kernels
         self._law_class = ComputedTorqueController
         self._lambda_tuning = lambda_tuning
         self._described = Robot(chain_from_dict(self.robot_description))
         n = self._described.n
+        self._n = n
         self._law = None
         self._law_key = None
         self._gains_cache = (None, None)
-        self._tau = np.zeros(n)
-        self._u = np.zeros(n)
+        self._k_output = kernels.output
+        self._k_advance = kernels.advance
+        self._P = self._C = self._S = self._out = None
+        self._y = [0.0] * (2 * n)  # [tau, u] as Python floats, what the getters return
         self._stale = True
 
     def variable_table(self, robot_description):
@@ -56,13 +74,48 @@ class ControllerSlave(TableSlave):
         tau_max = [e if math.isfinite(e) and e > 0 else 0.0 for e in effort]
         return controller_variables(names, types, tau_max)
 
+    # -- inputs: one array [q, qd, q_ref] --------------------------------------------------------
+    def _input_array(self):
+        """The (3n,) input array; on first use it replaces the input lists of ``self.values`` by views."""
+        x = self.__dict__.get("_x")
+        if x is None:
+            import numpy as np
+
+            n = len(self.values["q"])
+            x = np.array(self.values["q"] + self.values["qd"] + self.values["q_ref"], dtype=np.float64)
+            for group, slot in _INPUT_SLOT.items():
+                self.values[group] = x[slot * n:(slot + 1) * n]
+            self._x = x
+        return x
+
+    def _accessors(self, var):
+        if var.causality != "input":
+            return super()._accessors(var)
+        x = self._input_array()
+        k = _INPUT_SLOT[var.group] * len(self.values["q"]) + var.index
+        slave = self
+
+        def getter():
+            return x[k]
+
+        def setter(value):
+            x[k] = value
+            slave._stale = True
+
+        return getter, setter
+
     # -- outputs and calculated parameters ------------------------------------------------------
     def output_getter(self, var):
-        i = var.index
-        if var.group == "tau":
-            return lambda: self._outputs()[0][i]
-        if var.group == "u":
-            return lambda: self._outputs()[1][i]
+        if var.group in ("tau", "u"):
+            k = var.index + (0 if var.group == "tau" else len(self.values["q"]))
+            slave = self
+
+            def getter():
+                if slave._stale:
+                    slave._refresh()
+                return slave._y[k]
+
+            return getter
         if var.group in ("kp", "ki", "kd", "Tf"):
             name = var.group
             return lambda: getattr(self._gains(), name)
@@ -75,9 +128,8 @@ class ControllerSlave(TableSlave):
         return self._gains_cache[1]
 
     def _inputs(self):
-        np = self._np
-        return (np.array(self.values["q"]), np.array(self.values["qd"]),
-                np.array(self.values["q_ref"]))
+        n, x = self._n, self._x
+        return x[:n], x[n:2 * n], x[2 * n:]
 
     def _make_law(self):
         """The control law for the current parameters (rebuilt only when they change)."""
@@ -95,16 +147,21 @@ class ControllerSlave(TableSlave):
                 self._described, self._gains(), tau_max=tau_max, mode=MODES[mode],
                 sample_time_s=key[3], nominal_mass_factor=np.array(key[1]))
             self._law_key = key
+            self._P, self._C, self._S, self._out = self._law.kernel_arrays()
         return self._law
 
-    def _outputs(self):
-        if self._stale:
-            q, qd, q_ref = self._inputs()
-            if not self.initialized:
-                self._make_law().reset(q, qd, q_ref)
-            self._tau, self._u = self._law.output(q, qd, q_ref)
-            self._stale = False
-        return self._tau, self._u
+    def _refresh(self):
+        """Recompute the outputs from the current inputs (one kernel call; memoised there)."""
+        if not self.initialized:  # outputs before the end of initialization: as if reset now
+            law = self._make_law()
+            law.reset(*self._inputs())
+            law.output(*self._inputs())
+        else:
+            status = self._k_output(self._P, self._C, self._S, self._x, self._out)
+            if status:
+                raise self._kernels.status_error(status, self._x, self._out, what="fmi2GetReal")
+        self._y = self._out[:2 * self._n].tolist()
+        self._stale = False
 
     def on_input_set(self, group):
         self._stale = True
@@ -114,21 +171,22 @@ class ControllerSlave(TableSlave):
         self.time = float(start_time)
 
     def exit_initialization_mode(self):
-        q, qd, q_ref = self._inputs()
-        self._make_law().reset(q, qd, q_ref)
+        self._make_law().reset(*self._inputs())
         self.initialized = True
         self._stale = True
 
     def do_step(self, current_time, step_size):
-        q, qd, q_ref = self._inputs()
-        try:
-            self._law.advance(q, qd, q_ref, step_size)
-        except (ArithmeticError, ValueError) as exc:
+        if not self.initialized:
+            self.log_error(f"doStep at t = {current_time:.16g} s before the end of initialization")
+            return False
+        status = self._k_advance(self._P, self._C, self._S, self._x, step_size, self._out)
+        self._stale = True
+        if status:
+            exc = self._kernels.status_error(status, self._x, self._out, step_size)
             self.log_error(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s "
                            f"failed: {exc}")
             return False
         self.time = current_time + step_size
-        self._stale = True
         return True
 
     # -- FMU state ----------------------------------------------------------------------------

@@ -198,8 +198,7 @@ def _sample(C, S, x, out, h, n):
         dz = h * (x[2 * n + i] - q) - Tf * one_minus_a * dev
         hold = aw and ((upper and dz > 0.0) or (lower and dz < 0.0))
         S[i] = q + a * dev
-        if not hold:
-            S[n + i] = S[n + i] + dz
+        S[n + i] = S[n + i] + (0.0 if hold else dz)  # as z + where(hold, 0, dz): same bits
         S[2 * n + i] = out[i]
         S[3 * n + i] = out[n + i]
         S[4 * n + i] = 1.0 if (upper or lower) else 0.0

@@ -416,3 +416,13 @@ def test_slave_equals_the_controller_bitwise_and_names_bad_inputs(resources, rob
     assert not slave.do_step(t, -1e-3)
     assert "step size h" in logged[-1]
     assert slave.do_step(t, 1e-3)
+    # one fmi2SetReal/GetReal call mixing inputs with parameters/calculated parameters
+    slave.set_real(_vrs(slave, ["q[1]", "lambda", "q[3]"]), [0.25, 0.3, -0.25])
+    assert slave.get_real(_vrs(slave, ["q[1]", "kp", "q[3]", "tau[1]"]))[:3] == [0.25, 1 / 0.3**2, -0.25]
+    x = np.array(slave.get_real(vin))
+    assert x[0] == 0.25 and x[2] == -0.25
+    ctrl.set_state(slave._law.get_state())
+    tau, u = ctrl.output(x[:3], x[3:6], x[6:])
+    assert slave.get_real(vout) == tau.tolist() + u.tolist()
+    with pytest.raises(TypeError, match="not of type Real"):
+        slave.get_real(_vrs(slave, ["tau[1]", "mode"]))

@@ -68,6 +68,12 @@ class ControllerSlave(TableSlave):
         self._P = self._C = self._S = self._out = None
         self._y = [0.0] * (2 * n)  # [tau, u] as Python floats, what the getters return
         self._stale = True
+        # value reference -> index into the input array / into _y (fast fmi2Set/GetReal)
+        vr_of = {var.name: vr for vr, var in self.vars.items()}
+        self._input_slot = {vr_of[v.name]: _INPUT_SLOT[v.group] * n + v.index
+                            for v in self.table if v.causality == "input"}
+        self._output_slot = {vr_of[v.name]: v.index + (0 if v.group == "tau" else n)
+                             for v in self.table if v.group in ("tau", "u")}
 
     def variable_table(self, robot_description):
         names, types, _, effort = joint_summary(robot_description)
@@ -103,6 +109,29 @@ class ControllerSlave(TableSlave):
             slave._stale = True
 
         return getter, setter
+
+    def set_real(self, vrs, values):
+        """fmi2SetReal: inputs go straight into the input array; any other variable through its setter."""
+        slot = self._input_slot
+        x = self._x
+        try:
+            for vr, value in zip(vrs, values):
+                x[slot[vr]] = value
+        except KeyError:  # not only inputs: the generic way (setters, type checks) for all of them
+            super().set_real(vrs, values)
+        self._stale = True
+
+    def get_real(self, vrs):
+        """fmi2GetReal: outputs from the list refreshed once per change; any other variable by its getter."""
+        slot = self._output_slot
+        try:
+            ks = [slot[vr] for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)
+        if self._stale:
+            self._refresh()
+        y = self._y
+        return [y[k] for k in ks]
 
     # -- outputs and calculated parameters ------------------------------------------------------
     def output_getter(self, var):
@@ -148,6 +177,7 @@ class ControllerSlave(TableSlave):
                 sample_time_s=key[3], nominal_mass_factor=np.array(key[1]))
             self._law_key = key
             self._P, self._C, self._S, self._out = self._law.kernel_arrays()
+            self._out_tau_u = self._out[:2 * self._n]
         return self._law
 
     def _refresh(self):
@@ -160,7 +190,7 @@ class ControllerSlave(TableSlave):
             status = self._k_output(self._P, self._C, self._S, self._x, self._out)
             if status:
                 raise self._kernels.status_error(status, self._x, self._out, what="fmi2GetReal")
-        self._y = self._out[:2 * self._n].tolist()
+        self._y = self._out_tau_u.tolist()
         self._stale = False
 
     def on_input_set(self, group):

@@ -43,12 +43,16 @@ try:  # numba is a hard dependency of the package, but keep the kernels importab
     def njit(func):
         return _numba_njit(cache=True, nogil=True)(func)
 
+    def njit_inline(func):
+        return _numba_njit(cache=True, nogil=True, inline="always")(func)
+
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - exercised only on hosts without numba
 
     def njit(func):
         return func
 
+    njit_inline = njit
     HAVE_NUMBA = False
 
 PACKED_COLUMNS = 20
@@ -73,19 +77,19 @@ def pack_model(model) -> np.ndarray:
 # small vector helpers
 
 
-@njit
+@njit_inline
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit
+@njit_inline
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit
+@njit_inline
 def _matvec(m, v, out):
     for r in range(3):
         out[r] = m[r, 0] * v[0] + m[r, 1] * v[1] + m[r, 2] * v[2]
@@ -96,23 +100,9 @@ def _matvec(m, v, out):
 
 
 @njit
-def kinematics(P, q):
-    """Current axes, joint points, centres of mass, inertias and quasi-base vectors.
-
-    Returns:
-        E (n, 3) current unit axes e_α(q); W (n, 3) ω_α = ξ̄_α e_α;
-        O (n + 1, 3) joint points O_1..O_n and the tool point O_{n+1}, m;
-        C (n, 3) centres of mass, m; J (n, 3, 3) inertia about C_i in base axes, kg·m²;
-        T (n, n, 3) with T[i, α] = T_α(i) (zero for α > i).
-    """
+def kinematics_into(P, q, E, W, O, C, J, T, work):
+    """Fill E, W, O, C, J, T (see :func:`kinematics`) in place; ``work`` is a (4, 3, 3) scratch."""
     n = P.shape[0] - 1
-    E = np.zeros((n, 3))
-    W = np.zeros((n, 3))
-    O = np.zeros((n + 1, 3))
-    C = np.zeros((n, 3))
-    J = np.zeros((n, 3, 3))
-    T = np.zeros((n, n, 3))
-    work = np.empty((4, 3, 3))  # one allocation for the 3×3 work matrices
     R = work[0]
     Rn = work[1]
     Rod = work[2]
@@ -159,14 +149,13 @@ def kinematics(P, q):
             b = O[i, r] + xi * E[i, r] * q[i]
             O[i + 1, r] = b + R[r, 0] * P[i, 4] + R[r, 1] * P[i, 5] + R[r, 2] * P[i, 6]
             C[i, r] = b + R[r, 0] * P[i, 7] + R[r, 1] * P[i, 8] + R[r, 2] * P[i, 9]
-        # J_i = R_i J_Ci R_iᵀ
+        # J_i = R_i J_Ci R_iᵀ (two 3×3 products; Rod is free as scratch here)
+        for r in range(3):
+            for b2 in range(3):
+                Rod[r, b2] = R[r, 0] * P[i, 11 + b2] + R[r, 1] * P[i, 14 + b2] + R[r, 2] * P[i, 17 + b2]
         for r in range(3):
             for k in range(3):
-                acc = 0.0
-                for a in range(3):
-                    for b2 in range(3):
-                        acc += R[r, a] * P[i, 11 + 3 * a + b2] * R[k, b2]
-                J[i, r, k] = acc
+                J[i, r, k] = Rod[r, 0] * R[k, 0] + Rod[r, 1] * R[k, 1] + Rod[r, 2] * R[k, 2]
     # quasi-base vectors (eq 5)
     d = Rn[1]
     for i in range(n):
@@ -177,15 +166,39 @@ def kinematics(P, q):
             _cross(W[a], d, tmp)
             for r in range(3):
                 T[i, a, r] = tmp[r] + xa * E[a, r]
+        for a in range(i + 1, n):
+            for r in range(3):
+                T[i, a, r] = 0.0
+
+
+@njit
+def kinematics(P, q):
+    """Current axes, joint points, centres of mass, inertias and quasi-base vectors.
+
+    Returns:
+        E (n, 3) current unit axes e_α(q); W (n, 3) ω_α = ξ̄_α e_α;
+        O (n + 1, 3) joint points O_1..O_n and the tool point O_{n+1}, m;
+        C (n, 3) centres of mass, m; J (n, 3, 3) inertia about C_i in base axes, kg·m²;
+        T (n, n, 3) with T[i, α] = T_α(i) (zero for α > i).
+    """
+    n = P.shape[0] - 1
+    E = np.empty((n, 3))
+    W = np.empty((n, 3))
+    O = np.empty((n + 1, 3))
+    C = np.empty((n, 3))
+    J = np.empty((n, 3, 3))
+    T = np.empty((n, n, 3))
+    kinematics_into(P, q, E, W, O, C, J, T, np.empty((4, 3, 3)))
     return E, W, O, C, J, T
 
 
 @njit
-def mass_matrix_from(P, W, J, T):
-    """Metric tensor a_αβ (eq 4) from kinematics outputs, shape (n, n)."""
+def mass_matrix_into(P, W, J, T, A, jw):
+    """Metric tensor a_αβ (eq 4) into A (n, n); ``jw`` is a 3-vector scratch."""
     n = P.shape[0] - 1
-    A = np.zeros((n, n))
-    jw = np.empty(3)
+    for a in range(n):
+        for b in range(n):
+            A[a, b] = 0.0
     for i in range(n):
         m = P[i, 10]
         Ji = J[i]
@@ -196,35 +209,53 @@ def mass_matrix_from(P, W, J, T):
     for b in range(n):
         for a in range(b):
             A[b, a] = A[a, b]
+
+
+@njit
+def mass_matrix_from(P, W, J, T):
+    """Metric tensor a_αβ (eq 4) from kinematics outputs, shape (n, n)."""
+    n = P.shape[0] - 1
+    A = np.empty((n, n))
+    mass_matrix_into(P, W, J, T, A, np.empty(3))
     return A
+
+
+@njit
+def gravity_into(P, T, Qg):
+    """Generalized gravity forces Q^g_γ = Σ_i m_i g·T_γ(i) into Qg (n,)."""
+    n = P.shape[0] - 1
+    g = P[n, 3:6]
+    for a in range(n):
+        Qg[a] = 0.0
+    for i in range(n):
+        m = P[i, 10]
+        for a in range(i + 1):
+            Qg[a] += m * _dot(g, T[i, a])
 
 
 @njit
 def gravity_from(P, T):
     """Generalized gravity forces Q^g_γ = Σ_i m_i g·T_γ(i), shape (n,)."""
-    n = P.shape[0] - 1
-    g = P[n, 3:6]
-    Qg = np.zeros(n)
-    for i in range(n):
-        m = P[i, 10]
-        for a in range(i + 1):
-            Qg[a] += m * _dot(g, T[i, a])
+    Qg = np.empty(P.shape[0] - 1)
+    gravity_into(P, T, Qg)
     return Qg
 
 
 @njit
-def bias_from(P, qd, W, J, T):
-    """Σ_αβ Γ_αβ,γ q̇^α q̇^β = (Ȧ q̇)_γ − ½ ∂(q̇ᵀAq̇)/∂q^γ, shape (n,) (= C(q, q̇) q̇)."""
+def bias_into(P, qd, W, J, T, h, Wp, S, Td, scratch):
+    """Σ_αβ Γ_αβ,γ q̇^α q̇^β = (Ȧ q̇)_γ − ½ ∂(q̇ᵀAq̇)/∂q^γ into h (n,) (= C(q, q̇) q̇).
+
+    Scratch: Wp, S (n + 1, 3), Td (n, 3), scratch (10, 3).
+    """
     n = P.shape[0] - 1
-    h = np.zeros(n)
-    # prefix angular velocities Wp[a] = Σ_{γ ≤ a} ω_γ q̇^γ  (Wp[-1] = 0 is handled by index a)
-    Wp = np.zeros((n + 1, 3))  # Wp[a + 1] = Σ_{γ ≤ a}; Wp[0] = 0
+    for a in range(n):
+        h[a] = 0.0
+    # prefix angular velocities: Wp[a + 1] = Σ_{γ ≤ a} ω_γ q̇^γ, Wp[0] = 0
+    for r in range(3):
+        Wp[0, r] = 0.0
     for a in range(n):
         for r in range(3):
             Wp[a + 1, r] = Wp[a, r] + W[a, r] * qd[a]
-    S = np.zeros((n + 1, 3))  # suffix sums of T_γ(i) q̇^γ for the current body
-    Td = np.zeros((n, 3))  # Ṫ_α(i)
-    scratch = np.empty((10, 3))  # one allocation for all 3-vectors (row views are free)
     vdot = scratch[0]
     wdot = scratch[1]
     v = scratch[2]
@@ -247,7 +278,7 @@ def bias_from(P, qd, W, J, T):
         for r in range(3):
             v[r] = S[0, r]
             w[r] = Wp[i + 1, r]
-        # Ṫ_α(i) = Wp[α−1] × T_α(i) + ω_α × S[α];  v̇' = Σ Ṫ_β q̇^β;  ω̇' = Σ (Wp[β−1] × ω_β) q̇^β
+        # Ṫ_α(i) = Wp[α] × T_α(i) + ω_α × S[α];  v̇' = Σ Ṫ_β q̇^β;  ω̇' = Σ (Wp[β] × ω_β) q̇^β
         for r in range(3):
             vdot[r] = 0.0
             wdot[r] = 0.0
@@ -268,9 +299,7 @@ def bias_from(P, qd, W, J, T):
             _cross(Wp[g], W[g], t3)  # Ω̇_γ
             adot = m * (_dot(Td[g], v) + _dot(T[i, g], vdot)) + _dot(t3, jw) + _dot(W[g], jdw) + _dot(W[g], jwd)
             # ½ ∂(q̇ᵀAq̇)/∂q^γ contribution of body i
-            for r in range(3):
-                t1[r] = S[g + 1, r]  # Σ_{α>γ} T_α q̇^α
-            _cross(W[g], t1, t2)  # ω_γ × Σ_{α>γ} T_α q̇^α
+            _cross(W[g], S[g + 1], t2)  # ω_γ × Σ_{α>γ} T_α q̇^α
             _cross(Wp[g + 1], T[i, g], t1)  # (Σ_{α≤γ} ω_α q̇^α) × T_γ
             for r in range(3):
                 t2[r] += t1[r]  # ∂_γ v_i
@@ -283,6 +312,14 @@ def bias_from(P, qd, W, J, T):
             _cross(W[g], jw, t1)
             dke += _dot(w, t1)
             h[g] += adot - dke
+
+
+@njit
+def bias_from(P, qd, W, J, T):
+    """Σ_αβ Γ_αβ,γ q̇^α q̇^β, shape (n,) (= C(q, q̇) q̇)."""
+    n = P.shape[0] - 1
+    h = np.empty(n)
+    bias_into(P, qd, W, J, T, h, np.empty((n + 1, 3)), np.empty((n + 1, 3)), np.empty((n, 3)), np.empty((10, 3)))
     return h
 
 
@@ -357,37 +394,95 @@ def christoffel_from(dA):
 
 
 @njit
-def cholesky_solve(A, rhs):
-    """Solve A x = rhs for symmetric positive definite A (n small); NaN if A is not SPD."""
+def cholesky_solve_into(A, rhs, L, x):
+    """Solve A x = rhs for symmetric positive definite A into x; L (n, n) scratch.
+
+    Returns False (and x full of NaN) if A is not positive definite.
+    """
     n = A.shape[0]
-    L = np.zeros((n, n))
     for j in range(n):
         s = A[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
         if not s > 0.0:
-            x = np.empty(n)
-            x[:] = np.nan
-            return x
+            for i in range(n):
+                x[i] = np.nan
+            return False
         L[j, j] = math.sqrt(s)
         for i in range(j + 1, n):
             s = A[i, j]
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = s / L[j, j]
-    y = np.empty(n)
+    # forward substitution into x (L y = rhs), then back substitution in place (Lᵀ x = y)
     for i in range(n):
         s = rhs[i]
         for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
-    x = np.empty(n)
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
     for i in range(n - 1, -1, -1):
-        s = y[i]
+        s = x[i]
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
+    return True
+
+
+@njit
+def cholesky_solve(A, rhs):
+    """Solve A x = rhs for symmetric positive definite A (n small); NaN if A is not SPD."""
+    n = A.shape[0]
+    x = np.empty(n)
+    cholesky_solve_into(A, rhs, np.empty((n, n)), x)
     return x
+
+
+# ---------------------------------------------------------------------------------------------
+# workspace: the scratch arrays of one evaluation, allocated once and reused (e.g. by RK4)
+
+
+@njit
+def workspace(n):
+    """Scratch arrays for the ``*_into`` kernels of an n-joint chain.
+
+    (E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3)
+    """
+    return (
+        np.empty((n, 3)),
+        np.empty((n, 3)),
+        np.empty((n + 1, 3)),
+        np.empty((n, 3)),
+        np.empty((n, 3, 3)),
+        np.empty((n, n, 3)),
+        np.empty((4, 3, 3)),
+        np.empty((n, n)),
+        np.empty((n, n)),
+        np.empty(n),
+        np.empty(n),
+        np.empty(n),
+        np.empty((n + 1, 3)),
+        np.empty((n + 1, 3)),
+        np.empty((n, 3)),
+        np.empty((10, 3)),
+        np.empty(3),
+    )
+
+
+@njit
+def forward_dynamics_into(P, q, qd, tau, ws, out):
+    """q̈ = A⁻¹ (Q^m + Q^g − C q̇) into out (n,), using ``ws`` (:func:`workspace`) as scratch.
+
+    Returns False if A(q) is not positive definite (out is NaN then).
+    """
+    n = P.shape[0] - 1
+    E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3 = ws
+    kinematics_into(P, q, E, W, O, C, J, T, work)
+    mass_matrix_into(P, W, J, T, A, v3)
+    gravity_into(P, T, Qg)
+    bias_into(P, qd, W, J, T, h, Wp, S, Td, scratch)
+    for k in range(n):
+        rhs[k] = tau[k] + Qg[k] - h[k]
+    return cholesky_solve_into(A, rhs, L, out)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -397,22 +492,47 @@ def cholesky_solve(A, rhs):
 @njit
 def inertia(P, q):
     """A(q), shape (n, n)."""
-    E, W, O, C, J, T = kinematics(P, q)
-    return mass_matrix_from(P, W, J, T)
+    n = P.shape[0] - 1
+    E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3 = workspace(n)
+    kinematics_into(P, q, E, W, O, C, J, T, work)
+    mass_matrix_into(P, W, J, T, A, v3)
+    return A.copy()
 
 
 @njit
 def gravity(P, q):
     """Q^g(q), shape (n,)."""
-    E, W, O, C, J, T = kinematics(P, q)
-    return gravity_from(P, T)
+    n = P.shape[0] - 1
+    E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3 = workspace(n)
+    kinematics_into(P, q, E, W, O, C, J, T, work)
+    gravity_into(P, T, Qg)
+    return Qg.copy()
 
 
 @njit
 def coriolis_force(P, q, qd):
     """C(q, q̇) q̇, shape (n,)."""
-    E, W, O, C, J, T = kinematics(P, q)
-    return bias_from(P, qd, W, J, T)
+    n = P.shape[0] - 1
+    E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3 = workspace(n)
+    kinematics_into(P, q, E, W, O, C, J, T, work)
+    bias_into(P, qd, W, J, T, h, Wp, S, Td, scratch)
+    return h.copy()
+
+
+@njit
+def inverse_dynamics_into(P, q, qd, qdd, ws, out):
+    """Q^m = A q̈ + C q̇ − Q^g into out (n,), with ``ws`` (:func:`workspace`) as scratch."""
+    n = P.shape[0] - 1
+    E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3 = ws
+    kinematics_into(P, q, E, W, O, C, J, T, work)
+    mass_matrix_into(P, W, J, T, A, v3)
+    gravity_into(P, T, Qg)
+    bias_into(P, qd, W, J, T, h, Wp, S, Td, scratch)
+    for a in range(n):
+        acc = h[a] - Qg[a]
+        for b in range(n):
+            acc += A[a, b] * qdd[b]
+        out[a] = acc
 
 
 @njit
@@ -447,18 +567,19 @@ def coriolis_matrix(P, q, qd):
 @njit
 def forward_dynamics(P, q, qd, tau):
     """q̈ = A⁻¹ (Q^m + Q^g − C q̇), shape (n,); NaN if A(q) is not positive definite."""
-    E, W, O, C, J, T = kinematics(P, q)
-    A = mass_matrix_from(P, W, J, T)
-    rhs = tau + gravity_from(P, T) - bias_from(P, qd, W, J, T)
-    return cholesky_solve(A, rhs)
+    n = P.shape[0] - 1
+    out = np.empty(n)
+    forward_dynamics_into(P, q, qd, tau, workspace(n), out)
+    return out
 
 
 @njit
 def inverse_dynamics(P, q, qd, qdd):
     """Q^m = A q̈ + C q̇ − Q^g, shape (n,)."""
-    E, W, O, C, J, T = kinematics(P, q)
-    A = mass_matrix_from(P, W, J, T)
-    return A @ qdd + bias_from(P, qd, W, J, T) - gravity_from(P, T)
+    n = P.shape[0] - 1
+    out = np.empty(n)
+    inverse_dynamics_into(P, q, qd, qdd, workspace(n), out)
+    return out
 
 
 @njit
@@ -498,36 +619,66 @@ def friction_torque(qd, viscous, coulomb, coulomb_velocity):
 
 
 @njit
+def _stage(P, x, v, tau, viscous, coulomb, coulomb_velocity, friction, ws, tau_total, out):
+    n = x.shape[0]
+    for k in range(n):
+        tau_total[k] = tau[k]
+    if friction:
+        for k in range(n):
+            tau_total[k] -= viscous[k] * v[k] + coulomb[k] * math.tanh(v[k] / coulomb_velocity)
+    forward_dynamics_into(P, x, v, tau_total, ws, out)
+
+
+@njit
 def rk4_steps(P, q, qd, tau, viscous, coulomb, coulomb_velocity, step_s, steps):
     """Integrate ``steps`` classical RK4 steps of length ``step_s`` with tau held.
 
     Returns (q, qd, qdd) at the end; qdd evaluated at the end state with the same tau.
+    One workspace for the whole interval: no allocation per stage.
     """
     n = q.shape[0]
-    x = q.copy()
-    v = qd.copy()
+    friction = False
+    for k in range(n):
+        if viscous[k] != 0.0 or coulomb[k] != 0.0:
+            friction = True
+    ws = workspace(n)
+    x = np.empty(n)
+    v = np.empty(n)
     xt = np.empty(n)
     vt = np.empty(n)
+    a1 = np.empty(n)
+    a2 = np.empty(n)
+    a3 = np.empty(n)
+    a4 = np.empty(n)
+    k2x = np.empty(n)
+    k3x = np.empty(n)
+    tau_total = np.empty(n)
+    for k in range(n):
+        x[k] = q[k]
+        v[k] = qd[k]
+    half = 0.5 * step_s
+    sixth = step_s / 6.0
     for _ in range(steps):
-        a1 = forward_dynamics(P, x, v, tau + friction_torque(v, viscous, coulomb, coulomb_velocity))
-        k1x = v.copy()
+        _stage(P, x, v, tau, viscous, coulomb, coulomb_velocity, friction, ws, tau_total, a1)
         for k in range(n):
-            xt[k] = x[k] + 0.5 * step_s * k1x[k]
-            vt[k] = v[k] + 0.5 * step_s * a1[k]
-        k2x = vt.copy()
-        a2 = forward_dynamics(P, xt, vt, tau + friction_torque(vt, viscous, coulomb, coulomb_velocity))
+            xt[k] = x[k] + half * v[k]
+            vt[k] = v[k] + half * a1[k]
         for k in range(n):
-            xt[k] = x[k] + 0.5 * step_s * k2x[k]
-            vt[k] = v[k] + 0.5 * step_s * a2[k]
-        k3x = vt.copy()
-        a3 = forward_dynamics(P, xt, vt, tau + friction_torque(vt, viscous, coulomb, coulomb_velocity))
+            k2x[k] = vt[k]
+        _stage(P, xt, vt, tau, viscous, coulomb, coulomb_velocity, friction, ws, tau_total, a2)
+        for k in range(n):
+            xt[k] = x[k] + half * k2x[k]
+            vt[k] = v[k] + half * a2[k]
+        for k in range(n):
+            k3x[k] = vt[k]
+        _stage(P, xt, vt, tau, viscous, coulomb, coulomb_velocity, friction, ws, tau_total, a3)
         for k in range(n):
             xt[k] = x[k] + step_s * k3x[k]
             vt[k] = v[k] + step_s * a3[k]
-        k4x = vt.copy()
-        a4 = forward_dynamics(P, xt, vt, tau + friction_torque(vt, viscous, coulomb, coulomb_velocity))
+        _stage(P, xt, vt, tau, viscous, coulomb, coulomb_velocity, friction, ws, tau_total, a4)
         for k in range(n):
-            x[k] += step_s / 6.0 * (k1x[k] + 2.0 * k2x[k] + 2.0 * k3x[k] + k4x[k])
-            v[k] += step_s / 6.0 * (a1[k] + 2.0 * a2[k] + 2.0 * a3[k] + a4[k])
-    acc = forward_dynamics(P, x, v, tau + friction_torque(v, viscous, coulomb, coulomb_velocity))
-    return x, v, acc
+            x[k] += sixth * (v[k] + 2.0 * k2x[k] + 2.0 * k3x[k] + vt[k])
+            v[k] += sixth * (a1[k] + 2.0 * a2[k] + 2.0 * a3[k] + a4[k])
+    acc = np.empty(n)
+    _stage(P, x, v, tau, viscous, coulomb, coulomb_velocity, friction, ws, tau_total, acc)
+    return x.copy(), v.copy(), acc

@@ -426,3 +426,37 @@ def test_slave_equals_the_controller_bitwise_and_names_bad_inputs(resources, rob
     assert slave.get_real(vout) == tau.tolist() + u.tolist()
     with pytest.raises(TypeError, match="not of type Real"):
         slave.get_real(_vrs(slave, ["tau[1]", "mode"]))
+
+
+# -- numba cache guard -------------------------------------------------------------------------------
+def test_cache_is_dropped_when_the_dynamics_kernels_change(tmp_path):
+    """The kernels compile robopid.dynamics.kernels into themselves; numba alone would keep a stale
+    cache after an edit of that file. The guard stores its source hash and flushes on a mismatch."""
+    import hashlib
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("numba")
+    src = Path(kernels.__file__).resolve().parents[2]
+    code = ("import robopid.control.kernels as k, sys; "
+            "print('PATH=' + k.output._cache.cache_path)")
+    env = {**__import__("os").environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(src)}
+
+    def run():
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        return Path(proc.stdout.split("PATH=")[1].strip())
+
+    cache = run()
+    marker = cache / "robopid.control.kernels.dependencies"
+    stamp = hashlib.sha256(Path(kernels._dyn.__file__).read_bytes()).hexdigest()
+    assert marker.read_text() == stamp
+    index = sorted(cache.glob("kernels.output-*.nbi"))
+    assert index, "flush wrote no index for output"
+    index[0].write_bytes(b"stale")  # a corrupt/stale index: would be kept if the stamp matched
+    run()
+    assert index[0].read_bytes() == b"stale"  # same dynamics source: nothing flushed
+    marker.write_text("an older dynamics source")
+    run()
+    assert marker.read_text() == stamp and index[0].read_bytes() != b"stale"

@@ -39,7 +39,9 @@ separately evaluated ``A u + C qd − Q^g`` by rounding only.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
 
 import numpy as np
 
@@ -321,6 +323,43 @@ def advance(P, C, S, x, h, out):
         S[7 * n + 2] += 1.0
     _tick(S, h, n)
     return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# cache guard
+
+
+def _guard_cache() -> None:
+    """Drop these kernels' numba cache when ``robopid/dynamics/kernels.py`` has changed.
+
+    numba invalidates a cached function only when *its own* source file changes, but these
+    kernels compile the dynamics kernels into themselves: without this guard an edit of the
+    dynamics would go unnoticed here until this file changes. The source hash of the dynamics is
+    kept next to the cache; best effort (a read-only or unusual cache location skips the guard).
+    """
+    if not HAVE_NUMBA:
+        return
+    try:
+        with open(_dyn.__file__, "rb") as handle:
+            stamp = hashlib.sha256(handle.read()).hexdigest()
+        caches = [f._cache for f in (_check_inputs, _memo_valid, _law, _sample, _tick, reset, output, advance)]
+        marker = os.path.join(caches[0].cache_path, "robopid.control.kernels.dependencies")
+        try:
+            with open(marker, encoding="ascii") as handle:
+                if handle.read() == stamp:
+                    return
+        except OSError:
+            pass
+        for cache in caches:
+            cache.flush()
+        os.makedirs(os.path.dirname(marker), exist_ok=True)
+        with open(marker, "w", encoding="ascii") as handle:
+            handle.write(stamp)
+    except (OSError, AttributeError, TypeError):  # pragma: no cover - unusual numba or file system
+        pass
+
+
+_guard_cache()
 
 
 # ---------------------------------------------------------------------------------------------

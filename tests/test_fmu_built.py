@@ -134,11 +134,13 @@ def _case_plant_open_loop(path, schedule):
         signal["tau[2]"] = 2.0 * np.sin(3.0 * t)
         signal["tau[3]"] = -0.3
         result = simulate_fmu(path, stop_time=1.0, step_size=1e-3, output_interval=1e-3,
-                              start_values={"q0[2]": Q0[1]}, input=signal,
+                              # a tumbling open-loop arm: finer substeps than the default (which is
+                              # sized for the paper's closed loops, docs/fmus.md)
+                              start_values={"q0[2]": Q0[1], "max_substep": 2.5e-4}, input=signal,
                               output=_names("q") + _names("qd"))
         return {"time": result["time"].tolist(), "q": [result[x].tolist() for x in _names("q")]}
     plant, vr = _open(path, "plant")
-    _start(plant, vr, {"q0[2]": Q0[1], "tau[1]": 0.5, "tau[3]": -0.3})
+    _start(plant, vr, {"q0[2]": Q0[1], "tau[1]": 0.5, "tau[3]": -0.3, "max_substep": 2.5e-4})
     plant.exitInitializationMode()
     t, out = 0.0, []
     for k, h in enumerate(schedule):

@@ -24,7 +24,7 @@ INTEGRATORS = {1: "rk4", 2: "adaptive"}
 MODES = {1: "computed_torque", 2: "pid_gravity"}
 
 #: Default maximum RK4 substep of the plant, s (see docs/fmus.md for how it was chosen).
-DEFAULT_MAX_SUBSTEP_S = 2.5e-4
+DEFAULT_MAX_SUBSTEP_S = 1e-3
 #: Default tolerance of the adaptive integrator (relative and absolute).
 DEFAULT_TOLERANCE = 1e-10
 

@@ -156,20 +156,21 @@ class ComputedTorqueController:
             nominal_robot = nominal_robot.with_mass_factors(factor)
         self.robot = nominal_robot
         self.n = n
-        self.mode = mode
+        self._mode = mode
         self._pid = LambdaPID(gains, n)
         self.gains = gains
-        self.tau_max = self._check_tau_max(tau_max, n)
+        self._tau_max = self._check_tau_max(tau_max, n)
+        self._tau_max.setflags(write=False)
         try:
             ts = float(sample_time_s)
         except (TypeError, ValueError):
             raise ControllerError(f"sample_time_s must be a finite number of seconds ≥ 0, got {sample_time_s!r}") from None
         if not (math.isfinite(ts) and ts >= 0.0):
             raise ControllerError(f"sample_time_s must be a finite number of seconds ≥ 0, got {sample_time_s!r}")
-        self.sample_time_s = ts
+        self._sample_time_s = ts
         if not isinstance(anti_windup, (bool, np.bool_)):
             raise ControllerError(f"anti_windup must be True or False, got {anti_windup!r}")
-        self.anti_windup = bool(anti_windup)
+        self._anti_windup = bool(anti_windup)
         self._coriolis_force = getattr(nominal_robot, "coriolis_force", None)
         self._packed = _packed_parameters(nominal_robot, n)
         pid = self._pid
@@ -180,6 +181,27 @@ class ComputedTorqueController:
         self._S[6 * n:7 * n] = 1.0  # inertia_diag before reset
         self._x = np.zeros(3 * n)
         self._out = np.zeros(_k.out_size(n))
+
+    # parameters are fixed at construction (the kernels hold a copy of them)
+    @property
+    def mode(self) -> str:
+        """Inner-loop mode, ``"computed_torque"`` or ``"pid_gravity"``."""
+        return self._mode
+
+    @property
+    def tau_max(self) -> np.ndarray:
+        """Torque limits, N·m, shape (n,), read-only (inf = no limit)."""
+        return self._tau_max
+
+    @property
+    def sample_time_s(self) -> float:
+        """Controller sample time, s (0: every communication point)."""
+        return self._sample_time_s
+
+    @property
+    def anti_windup(self) -> bool:
+        """Conditional integration while saturated."""
+        return self._anti_windup
 
     @staticmethod
     def _check_tau_max(tau_max: Any, n: int) -> np.ndarray:

@@ -12,9 +12,11 @@ the current communication point — setting ``q``, ``qd`` or ``q_ref`` marks the
 inputs at ``t_k`` held (exact discretisation for that step). The law is evaluated once per
 state and input: doStep reuses the output already computed at ``t_k`` for bit-identical inputs.
 
-Hot path (per macro step): the input setters write into one float64 array ``[q, qd, q_ref]``
-(``self.values["q"]`` etc. are views of it) and raise a dirty flag; the output getters index a
-list refreshed by one kernel call when the flag is up; doStep is one kernel call. Inputs are
+Hot path (per macro step): ``fmi2SetReal`` of inputs writes into one float64 array
+``[q, qd, q_ref]`` (``self.values["q"]`` etc. are views of it) and raises a dirty flag;
+``fmi2GetReal`` of outputs returns from a list refreshed by one kernel call when the flag is up;
+doStep is one kernel call. Calls that include any other variable take pythonfmu's generic
+per-variable path (the registered getter/setter closures index the same arrays). Inputs are
 checked for finiteness inside the kernels, once per call; a bad one is named (``q[2] (joint 2)
 is nan``) in the error.
 

@@ -630,20 +630,17 @@ def _stage(P, x, v, tau, viscous, coulomb, coulomb_velocity, friction, ws, tau_t
 
 
 @njit
-def rk4_steps(P, q, qd, tau, viscous, coulomb, coulomb_velocity, step_s, steps):
-    """Integrate ``steps`` classical RK4 steps of length ``step_s`` with tau held.
+def rk4_into(P, x, v, tau, viscous, coulomb, coulomb_velocity, step_s, steps, acc, ws):
+    """``steps`` classical RK4 steps of length ``step_s`` with tau held, in place on x, v.
 
-    Returns (q, qd, qdd) at the end; qdd evaluated at the end state with the same tau.
-    One workspace for the whole interval: no allocation per stage.
+    ``acc`` receives q̈ at the end state with the same tau; ``ws`` is a :func:`workspace`.
+    Returns False if the inertia matrix stopped being positive definite on the way.
     """
-    n = q.shape[0]
+    n = x.shape[0]
     friction = False
     for k in range(n):
         if viscous[k] != 0.0 or coulomb[k] != 0.0:
             friction = True
-    ws = workspace(n)
-    x = np.empty(n)
-    v = np.empty(n)
     xt = np.empty(n)
     vt = np.empty(n)
     a1 = np.empty(n)
@@ -653,9 +650,6 @@ def rk4_steps(P, q, qd, tau, viscous, coulomb, coulomb_velocity, step_s, steps):
     k2x = np.empty(n)
     k3x = np.empty(n)
     tau_total = np.empty(n)
-    for k in range(n):
-        x[k] = q[k]
-        v[k] = qd[k]
     half = 0.5 * step_s
     sixth = step_s / 6.0
     for _ in range(steps):
@@ -679,6 +673,85 @@ def rk4_steps(P, q, qd, tau, viscous, coulomb, coulomb_velocity, step_s, steps):
         for k in range(n):
             x[k] += sixth * (v[k] + 2.0 * k2x[k] + 2.0 * k3x[k] + vt[k])
             v[k] += sixth * (a1[k] + 2.0 * a2[k] + 2.0 * a3[k] + a4[k])
-    acc = np.empty(n)
     _stage(P, x, v, tau, viscous, coulomb, coulomb_velocity, friction, ws, tau_total, acc)
-    return x.copy(), v.copy(), acc
+    ok = True
+    for k in range(n):
+        if not (math.isfinite(x[k]) and math.isfinite(v[k]) and math.isfinite(acc[k])):
+            ok = False
+    return ok
+
+
+@njit
+def rk4_steps(P, q, qd, tau, viscous, coulomb, coulomb_velocity, step_s, steps):
+    """Integrate ``steps`` classical RK4 steps of length ``step_s`` with tau held.
+
+    Returns (q, qd, qdd) at the end; qdd evaluated at the end state with the same tau.
+    """
+    n = q.shape[0]
+    x = q.copy()
+    v = qd.copy()
+    acc = np.empty(n)
+    rk4_into(P, x, v, tau, viscous, coulomb, coulomb_velocity, step_s, steps, acc, workspace(n))
+    return x, v, acc
+
+
+@njit
+def plant_outputs(P, state, inputs, viscous, coulomb, coulomb_velocity, out):
+    """Outputs of a plant at its state and current inputs, in place.
+
+    Parameters:
+        state: (2n,) [q, q̇]; inputs: (2n,) [τ, τ_dist]; out: (3n + 3,) ← [q, q̇, q̈, tool point].
+    Returns False if a value is not finite.
+    """
+    n = P.shape[0] - 1
+    ws = workspace(n)
+    tau = np.empty(n)
+    for k in range(n):
+        tau[k] = inputs[k] + inputs[n + k]
+        if coulomb[k] != 0.0 or viscous[k] != 0.0:
+            tau[k] -= viscous[k] * state[n + k] + coulomb[k] * math.tanh(state[n + k] / coulomb_velocity)
+    acc = np.empty(n)
+    forward_dynamics_into(P, state[:n], state[n:], tau, ws, acc)
+    E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3 = ws
+    kinematics_into(P, state[:n], E, W, O, C, J, T, work)
+    ok = True
+    for k in range(n):
+        out[k] = state[k]
+        out[n + k] = state[n + k]
+        out[2 * n + k] = acc[k]
+        ok = ok and math.isfinite(acc[k])
+    for r in range(3):
+        out[3 * n + r] = O[n, r]
+    return ok
+
+
+@njit
+def plant_step(P, state, inputs, viscous, coulomb, coulomb_velocity, duration_s, max_substep_s, out):
+    """Advance a plant over ``duration_s`` with [τ + τ_dist] held (RK4), then fill its outputs.
+
+    ``state`` (2n,) [q, q̇] is updated in place only if the result is finite; ``out`` as in
+    :func:`plant_outputs`. Returns False (state unchanged) on a non-finite result.
+    """
+    n = P.shape[0] - 1
+    steps = max(1, int(math.ceil(duration_s / max_substep_s - 1e-9)))
+    x = state[:n].copy()
+    v = state[n:].copy()
+    tau = np.empty(n)
+    for k in range(n):
+        tau[k] = inputs[k] + inputs[n + k]
+    acc = np.empty(n)
+    ws = workspace(n)
+    if not rk4_into(P, x, v, tau, viscous, coulomb, coulomb_velocity, duration_s / steps, steps, acc, ws):
+        return False
+    for k in range(n):
+        state[k] = x[k]
+        state[n + k] = v[k]
+    E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3 = ws
+    kinematics_into(P, x, E, W, O, C, J, T, work)
+    for k in range(n):
+        out[k] = x[k]
+        out[n + k] = v[k]
+        out[2 * n + k] = acc[k]
+    for r in range(3):
+        out[3 * n + r] = O[n, r]
+    return True

@@ -46,18 +46,31 @@ import sys
 _RESOURCES = os.path.dirname(os.path.abspath(__file__))
 
 
-def _code_dir():
-    """Where to import robopid from: resources/, or (opt-in) a per-user copy keyed by content.
+def _default_cache_root():
+    """The per-user cache folder: $ROBOPID_FMU_CACHE, else $XDG_CACHE_HOME or ~/.cache (Linux,
+    macOS) or %LOCALAPPDATA% (Windows), + robopid/fmu-code. "off" disables it."""
+    root = os.environ.get("ROBOPID_FMU_CACHE")
+    if root:
+        return root
+    if os.name == "nt":
+        base = os.environ.get("LOCALAPPDATA") or os.path.expanduser("~")
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "robopid", "fmu-code")
 
-    numba caches compiled kernels next to their source files, keyed by path and time stamp;
-    a freshly extracted FMU recompiles them (seconds) in every process. With
-    ROBOPID_FMU_CACHE=DIR the code is imported from a content-keyed copy in DIR, which keeps
-    that cache (experimental, see docs/fmus.md). Default (off), or if the copy cannot be made:
-    the resources folder.
+
+def _code_dir():
+    """Where to import robopid from: a per-user copy keyed by content, else resources/.
+
+    numba caches compiled kernels next to their source files; a freshly extracted FMU would
+    recompile them (seconds) in every process. The code is therefore imported from a copy in
+    the per-user cache folder, keyed by the code's content and the Python/numpy/numba versions,
+    which keeps numba's cache across runs. ROBOPID_FMU_CACHE=off (or a cache folder that cannot
+    be written) imports from the resources folder instead.
     """
-    root = os.environ.get("ROBOPID_FMU_CACHE", "off")
-    if root.lower() == "off":  # default: kernels loaded from numba's on-disk cache inside a
-        return _RESOURCES      # pythonfmu host were seen to corrupt the heap at process exit
+    root = _default_cache_root()
+    if root.lower() == "off":
+        return _RESOURCES
     try:
         with open(os.path.join(_RESOURCES, "robopid_code.txt"), encoding="ascii") as handle:
             key = handle.read().strip()
@@ -87,7 +100,45 @@ def _code_dir():
         return _RESOURCES
 
 
+def _release_pythonfmu_state_at_exit():
+    """Work around pythonfmu 0.7's exit-time double release of its static PyState.
+
+    Its binary frees a static ``shared_ptr<PyState>`` at process exit and then releases it again
+    in a library destructor ("corrupted double-linked list" aborts after the host finished). In
+    a Python host (fmpy, our master) an atexit hook that calls the binary's exported
+    ``finalizePythonInterpreter`` while the process is alive empties the pointer in order, so
+    the exit-time code has nothing left to release. (A C host never runs Python's atexit hooks;
+    there pythonfmu owns the interpreter and its own shutdown path applies.)
+    """
+    import atexit
+    import ctypes
+
+    suffix = ".dll" if os.name == "nt" else ".dylib" if sys.platform == "darwin" else ".so"
+    binaries = os.path.join(os.path.dirname(_RESOURCES), "binaries")
+    candidates = []
+    if os.path.isdir(binaries):
+        for platform in os.listdir(binaries):
+            path = os.path.join(binaries, platform, _MODEL_IDENTIFIER + suffix)
+            if os.path.isfile(path):
+                candidates.append(path)
+
+    def release():
+        for path in candidates:
+            try:  # only a library this process has loaded already
+                library = ctypes.CDLL(path, mode=getattr(os, "RTLD_NOLOAD", 0) | ctypes.RTLD_GLOBAL)
+                function = library.finalizePythonInterpreter
+            except (OSError, AttributeError):
+                continue
+            function.argtypes = []
+            function.restype = None
+            function()
+
+    atexit.register(release)
+
+
+_MODEL_IDENTIFIER = {name!r}
 _CODE = _code_dir()
+_release_pythonfmu_state_at_exit()
 for _path in (_RESOURCES, _CODE):
     if _path in sys.path:
         sys.path.remove(_path)

@@ -19,8 +19,18 @@ from .slave_base import OPTIONAL_REQUIREMENTS, TableSlave, missing_requirements
 from .variables import INTEGRATORS, plant_variables
 
 
+#: Offsets of the output groups in the output array [q, qd, qdd, ee] (in units of n; ee at 3n).
+_OUTPUT_GROUPS = ("q", "qd", "qdd")
+
+
 class PlantSlave(TableSlave):
-    """The plant FMU (see docs/fmus.md for its variables)."""
+    """The plant FMU (see docs/fmus.md for its variables).
+
+    Per-step data lives in numpy arrays: the state ``[q, qd]``, the inputs ``[tau, tau_dist]``
+    (``self.values["tau"]`` and ``["tau_dist"]`` are views into it) and the outputs
+    ``[q, qd, qdd, ee]``, refreshed by one compiled call when the inputs change or after a step.
+    fmi2SetReal/fmi2GetReal of inputs and outputs go straight to these arrays.
+    """
 
     kind = "plant"
     description = "robopid plant: Rodrigues-approach rigid-body dynamics of a robot manipulator"
@@ -35,42 +45,109 @@ class PlantSlave(TableSlave):
 
         self._np = np
         self._integrators = integrators
-        self._friction_torque = kernels.friction_torque
+        self._kernels = kernels
         self._described = Robot(chain_from_dict(self.robot_description))
         n = self._described.n
         self._n = n
         self._robot = None
         self._robot_key = None
-        self._q = np.zeros(n)
-        self._qd = np.zeros(n)
-        self._qdd = np.zeros(n)
-        self._qdd_valid = False
-        self._ee = np.zeros(3)
-        self._ee_valid = False
+        self._x = np.zeros(2 * n)  # [q, qd] after initialization
+        # inputs: the value store of tau / tau_dist becomes a view into one array
+        self._inputs = np.zeros(2 * n)
+        self._inputs[:n] = self.values["tau"]
+        self._inputs[n:] = self.values["tau_dist"]
+        self.values["tau"] = self._inputs[:n]
+        self.values["tau_dist"] = self._inputs[n:]
+        self._out = np.zeros(3 * n + 3)
+        self._out_list = self._out.tolist()
+        self._stale = True
         self._viscous = np.zeros(n)
         self._coulomb = np.zeros(n)
+        self._integrator_code = 1
+        self._max_substep = 1e-3
+        vr_of = {v.name: vr for vr, v in self.vars.items()}
+        self._input_slot = {}
+        self._output_slot = {}
+        for var in self.table:
+            if var.group in ("tau", "tau_dist"):
+                self._input_slot[vr_of[var.name]] = var.index + (0 if var.group == "tau" else n)
+            elif var.group in _OUTPUT_GROUPS or var.group == "ee":
+                offset = 3 * n if var.group == "ee" else _OUTPUT_GROUPS.index(var.group) * n
+                self._output_slot[vr_of[var.name]] = offset + var.index
 
     def variable_table(self, robot_description):
         names, types, gravity, _ = joint_summary(robot_description)
         return plant_variables(names, types, gravity)
 
+    def _accessors(self, var):
+        if var.group in ("tau", "tau_dist"):
+            # the stores become views into self._inputs after __init__: index through self.values
+            group, i = var.group, var.index
+
+            def getter():
+                return float(self.values[group][i])
+
+            def setter(value):
+                self.values[group][i] = float(value)
+                self._stale = True
+
+            return getter, setter
+        return super()._accessors(var)
+
+    # -- fast path for the per-step calls ------------------------------------------------------
+    def set_real(self, vrs, values):
+        """fmi2SetReal: tau/tau_dist straight into the input array; anything else by its setter."""
+        slot = self._input_slot
+        inputs = self._inputs
+        try:
+            for vr, value in zip(vrs, values):
+                inputs[slot[vr]] = value
+        except KeyError:
+            super().set_real(vrs, values)
+        self._stale = True
+
+    def get_real(self, vrs):
+        """fmi2GetReal: outputs from the list refreshed once per change; anything else by its getter."""
+        slot = self._output_slot
+        try:
+            ks = [slot[vr] for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)
+        if self._stale:
+            self._refresh()
+        out = self._out_list
+        return [out[k] for k in ks]
+
     # -- outputs -------------------------------------------------------------------------------
     def output_getter(self, var):
-        i = var.index
-        if var.group == "q":
-            return lambda: self._state()[0][i]
-        if var.group == "qd":
-            return lambda: self._state()[1][i]
-        if var.group == "qdd":
-            return lambda: self._acceleration()[i]
-        if var.group == "ee":
-            return lambda: self._end_effector()[i]
-        raise KeyError(f"plant output {var.name!r} has no getter")
+        n = len(self.values["q0"])
+        offset = 3 * n if var.group == "ee" else _OUTPUT_GROUPS.index(var.group) * n
+        k = offset + var.index
 
-    def _state(self):
+        def getter():
+            if self._stale:
+                self._refresh()
+            return self._out_list[k]
+
+        return getter
+
+    def _state_array(self):
         if self.initialized:
-            return self._q, self._qd
-        return self.values["q0"], self.values["qd0"]
+            return self._x
+        return self._np.concatenate((self.values["q0"], self.values["qd0"])).astype(float)
+
+    def _refresh(self):
+        """Recompute [q, qd, qdd, ee] at the current state and inputs (qdd has direct feedthrough)."""
+        np = self._np
+        if self.initialized:
+            viscous, coulomb = self._viscous, self._coulomb
+        else:
+            viscous = np.array(self.values["viscous_friction"], dtype=float)
+            coulomb = np.array(self.values["coulomb_friction"], dtype=float)
+        self._kernels.plant_outputs(self._true_robot().packed, self._state_array(), self._inputs,
+                                    viscous, coulomb, self._integrators.COULOMB_VELOCITY, self._out)
+        self._out_list = self._out.tolist()
+        self._stale = False
 
     def _true_robot(self):
         np = self._np
@@ -81,33 +158,8 @@ class PlantSlave(TableSlave):
             self._robot_key = key
         return self._robot
 
-    def _acceleration(self):
-        if not self._qdd_valid:
-            np = self._np
-            q, qd = (np.asarray(x, dtype=float) for x in self._state())
-            tau = np.add(self.values["tau"], self.values["tau_dist"])
-            if self.initialized:
-                viscous, coulomb = self._viscous, self._coulomb
-            else:
-                viscous = np.array(self.values["viscous_friction"], dtype=float)
-                coulomb = np.array(self.values["coulomb_friction"], dtype=float)
-            friction = self._friction_torque(
-                qd, viscous, coulomb, self._integrators.COULOMB_VELOCITY)
-            self._qdd = self._true_robot().forward_dynamics(q, qd, tau + friction)
-            self._qdd_valid = True
-        return self._qdd
-
-    def _end_effector(self):
-        if not self._ee_valid:
-            q = self._np.asarray(self._state()[0], dtype=float)
-            self._ee = self._true_robot().end_effector(q)
-            self._ee_valid = True
-        return self._ee
-
     def on_input_set(self, group):
-        self._qdd_valid = False
-        if group not in ("tau", "tau_dist"):
-            self._ee_valid = False
+        self._stale = True
 
     # -- FMI hooks -----------------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -134,59 +186,61 @@ class PlantSlave(TableSlave):
                     raise ValueError(f"parameter {group}[{i + 1}] = {value!r}; expected finite and >= 0")
         self._viscous = np.array(self.values["viscous_friction"], dtype=float)
         self._coulomb = np.array(self.values["coulomb_friction"], dtype=float)
+        self._integrator_code = code
+        self._max_substep = float(self.value("max_substep"))
         self._true_robot()
 
     def exit_initialization_mode(self):
         np = self._np
         self._prepare()
-        self._q = np.array(self.values["q0"], dtype=float)
-        self._qd = np.array(self.values["qd0"], dtype=float)
+        n = self._n
+        self._x[:n] = np.asarray(self.values["q0"], dtype=float)
+        self._x[n:] = np.asarray(self.values["qd0"], dtype=float)
         self.initialized = True
-        self._qdd_valid = False
-        self._ee_valid = False
+        self._stale = True
 
     def do_step(self, current_time, step_size):
-        np = self._np
-        tau = np.add(self.values["tau"], self.values["tau_dist"])
-        try:
-            if self.value("integrator") == 1:
-                q, qd, qdd = self._integrators.integrate_fixed_step(
-                    self._robot, self._q, self._qd, tau, step_size, self.value("max_substep"),
-                    self._viscous, self._coulomb)
-            else:
-                tol = self.value("tolerance")
-                q, qd, qdd = self._integrators.integrate_adaptive(
-                    self._robot, self._q, self._qd, tau, step_size, rtol=tol, atol=tol,
-                    viscous=self._viscous, coulomb=self._coulomb)
-        except (ArithmeticError, ValueError) as exc:
-            self.log_error(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s "
-                           f"failed: {exc}")
+        n = self._n
+        if self._integrator_code == 1:
+            ok = self._kernels.plant_step(
+                self._robot.packed, self._x, self._inputs, self._viscous, self._coulomb,
+                self._integrators.COULOMB_VELOCITY, step_size, self._max_substep, self._out)
+            if ok:
+                self._out_list = self._out.tolist()
+                self._stale = False
+        else:
+            np = self._np
+            tol = self.value("tolerance")
+            try:
+                q, qd, _ = self._integrators.integrate_adaptive(
+                    self._robot, self._x[:n], self._x[n:], self._inputs[:n] + self._inputs[n:],
+                    step_size, rtol=tol, atol=tol, viscous=self._viscous, coulomb=self._coulomb)
+            except (ArithmeticError, ValueError) as exc:
+                self.log_error(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s "
+                               f"failed: {exc}")
+                return False
+            ok = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
+            if ok:
+                self._x[:n], self._x[n:] = q, qd
+                self._stale = True
+        if not ok:
+            self.log_error(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s: "
+                           f"the state became non-finite (q = {self._x[:n].tolist()}, "
+                           f"qd = {self._x[n:].tolist()} before the step, tau + tau_dist = "
+                           f"{(self._inputs[:n] + self._inputs[n:]).tolist()}); check tau and the parameters")
             return False
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            self.log_error(f"doStep from t = {current_time:.16g} s: the state became non-finite "
-                           f"(q = {q}, qd = {qd}); check tau and the parameters")
-            return False
-        self._q, self._qd, self._qdd = q, qd, qdd
-        self._qdd_valid = True
-        self._ee_valid = False
         self.time = current_time + step_size
         return True
 
     # -- FMU state -----------------------------------------------------------------------------
     def internal_state(self):
-        return {
-            "q": self._q.tolist(),
-            "qd": self._qd.tolist(),
-            "qdd": self._qdd.tolist(),
-            "qdd_valid": self._qdd_valid,
-        }
+        n = self._n
+        return {"q": self._x[:n].tolist(), "qd": self._x[n:].tolist()}
 
     def restore_internal_state(self, state):
-        np = self._np
-        self._q = np.array(state["q"], dtype=float)
-        self._qd = np.array(state["qd"], dtype=float)
-        self._qdd = np.array(state["qdd"], dtype=float)
-        self._qdd_valid = bool(state["qdd_valid"])
-        self._ee_valid = False
+        n = self._n
+        self._x[:n] = state["q"]
+        self._x[n:] = state["qd"]
+        self._stale = True
         if self.initialized:
             self._prepare()

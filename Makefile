@@ -15,8 +15,15 @@ $(STAMP): pyproject.toml
 fmus: $(STAMP)
 	$(PY) build_fmus.py
 
+RESULTS ?= results
+
 demo: $(STAMP)
-	$(PY) -m robopid.demo
+	$(PY) build_fmus.py
+	$(VENV)/bin/robopid tune --lambda 0.5 --step 0.001
+	$(VENV)/bin/robopid tune --lambda 0.1 --step 0.001
+	$(VENV)/bin/robopid run scenarios/paper_fig5.toml --out $(RESULTS)/paper_fig5
+	$(VENV)/bin/robopid run scenarios/paper_fig6.toml --out $(RESULTS)/paper_fig6
+	@echo "figures and tables: $(RESULTS)/paper_fig5/ and $(RESULTS)/paper_fig6/ (summary.md, *.png, results.csv)"
 
 test: $(STAMP)
 	$(PY) -m pytest -q

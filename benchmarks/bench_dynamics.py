@@ -35,16 +35,17 @@ def median_us(func, calls=3000, batches=9):
     return float(np.median(times))
 
 
-def one_time_cost_s(urdf_path: str) -> float:
-    """Wall time of `import robopid; load_robot(path); forward_dynamics(...)` in a fresh process."""
+def one_time_cost_s(urdf_path: str) -> tuple:
+    """Fresh process: (URDF load incl. parser import, first calls = compiled-kernel load), s."""
     code = (
-        "import time; t0 = time.perf_counter(); import numpy as np, robopid; "
-        f"r = robopid.load_robot({urdf_path!r}); z = np.zeros(r.n); "
+        "import time, numpy as np, robopid; t0 = time.perf_counter(); "
+        f"r = robopid.load_robot({urdf_path!r}); t1 = time.perf_counter(); z = np.zeros(r.n); "
         "r.forward_dynamics(z, z, z); r.inertia(z); r.coriolis_force(z, z); r.gravity(z); "
-        "print(time.perf_counter() - t0)"
+        "t2 = time.perf_counter(); print(t1 - t0, t2 - t1)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    load, kernels = out.stdout.strip().splitlines()[-1].split()
+    return float(load), float(kernels)
 
 
 def main() -> int:
@@ -76,12 +77,14 @@ def main() -> int:
             ok = "" if target is None else ("ok" if ratio <= target else "MISSED")
             failed |= ok == "MISSED"
             rows.append((n, ours_fd, pin_fd, ratio, target, ok, ours_acg, pin_acg, ours_acg / pin_acg, cold))
+            failed |= cold[1] > 1.0
     print("\nForward dynamics and A/C/g, per-call medians (µs), robopid vs Pinocchio on the same URDF")
-    print(f"{'n':>3} {'FD ours':>9} {'FD pin':>8} {'ratio':>6} {'target':>7} {'':>6} {'ACg ours':>9} {'ACg pin':>8} {'ratio':>6} {'one-time s':>11}")
+    print(f"{'n':>3} {'FD ours':>9} {'FD pin':>8} {'ratio':>6} {'target':>7} {'':>6} {'ACg ours':>9} {'ACg pin':>8} {'ratio':>6} {'URDF s':>7} {'kernels s':>9}")
     for n, of, pf, r, t, ok, oa, pa, ra, cold in rows:
         tt = f"≤{t:.0f}×" if t else "-"
-        print(f"{n:>3} {of:9.2f} {pf:8.2f} {r:6.2f} {tt:>7} {ok:>6} {oa:9.2f} {pa:8.2f} {ra:6.2f} {cold:11.2f}")
-    print("one-time = fresh process: import robopid + load URDF + first calls (compiled kernels from the warm cache)")
+        print(f"{n:>3} {of:9.2f} {pf:8.2f} {r:6.2f} {tt:>7} {ok:>6} {oa:9.2f} {pa:8.2f} {ra:6.2f} {cold[0]:7.2f} {cold[1]:9.2f}")
+    print("fresh process: 'URDF s' = load_robot (parser import + parse), 'kernels s' = first calls "
+          "(compiled kernels loaded from the warm numba cache; target < 1 s)")
     return 1 if failed else 0
 
 

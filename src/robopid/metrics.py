@@ -314,7 +314,8 @@ def split_variants(results: Mapping[str, Sequence]) -> list[tuple[str, dict[str,
     return out
 
 
-def _per_joint(value, joints: Sequence[int], name: str) -> dict[int, float | None]:
+def per_joint(value, joints: Sequence[int], name: str) -> dict[int, float | None]:
+    """A per-joint value (None, a scalar, a {joint: value} mapping or a sequence) as {joint: float|None}."""
     if value is None:
         return {j: None for j in joints}
     if np.isscalar(value):
@@ -367,8 +368,8 @@ def metrics_table(
         if not joints:
             raise MetricsError(f"results table has no column {signal}[i]; columns: {sorted(variants[0][1])}")
     joints = [int(j) for j in joints]
-    refs = _per_joint(reference, joints, "reference")
-    starts = _per_joint(y0, joints, "y0")
+    refs = per_joint(reference, joints, "reference")
+    starts = per_joint(y0, joints, "y0")
     rows = []
     for label, cols in variants:
         for j in joints:

@@ -13,22 +13,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from robopid.metrics import MetricsError, joint_columns, split_variants
+from robopid.metrics import MetricsError, joint_columns, per_joint as _per_joint, split_variants
 
 __all__ = ["plot_joint_responses", "plot_torques", "plot_signals"]
-
-
-def _per_joint(value, joints: Sequence[int], name: str) -> dict[int, float | None]:
-    if value is None:
-        return {j: None for j in joints}
-    if np.isscalar(value):
-        return {j: float(value) for j in joints}
-    if isinstance(value, Mapping):
-        return {j: (None if value.get(j) is None else float(value[j])) for j in joints}
-    vals = list(value)
-    if len(vals) != len(joints):
-        raise MetricsError(f"{name} has {len(vals)} values, expected one per joint ({len(joints)}: {list(joints)})")
-    return {j: float(v) for j, v in zip(joints, vals)}
 
 
 def plot_signals(

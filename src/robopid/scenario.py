@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import re
 import sys
 import types
@@ -52,6 +53,9 @@ __all__ = [
     "KEYS",
     "RunReport",
     "build_system",
+    "variant_job",
+    "system_from_job",
+    "EXIT_INTERRUPTED",
     "run_scenario",
     "run_command",
 ]
@@ -816,13 +820,14 @@ class ResolvedScenario:
     record: tuple[str, ...]
 
 
-def _read_description(comp: ComponentSpec, ck: _Checker) -> dict[str, VariableInfo]:
-    try:
-        from fmpy import read_model_description
+def _read_description(comp: ComponentSpec, ck: _Checker, require_binary: bool = False) -> dict[str, VariableInfo]:
+    from robopid.cosim.errors import FmuFileError
+    from robopid.cosim.fmu import check_fmu
 
-        md = read_model_description(str(comp.fmu))
-    except Exception as exc:  # fmpy raises assorted errors for corrupt files
-        ck.add(f"components.{comp.name}.fmu", f"cannot read the modelDescription of {comp.fmu}: {exc}")
+    try:  # the master's own checks (FMI 2.0, Co-Simulation, binary for this platform), before any run
+        md = check_fmu(comp.fmu, require_binary=require_binary)
+    except FmuFileError as exc:
+        ck.add(f"components.{comp.name}.fmu", str(exc))
         return {}
     return {
         v.name: VariableInfo(v.name, v.causality or "local", v.variability or "continuous", v.type)
@@ -1022,8 +1027,12 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
     )
 
 
-def resolve_scenario(scenario: Scenario) -> ResolvedScenario:
+def resolve_scenario(scenario: Scenario, require_binaries: bool = False) -> ResolvedScenario:
     """Expand and check every name of ``scenario`` against its FMUs, which must all exist.
+
+    Every FMU goes through the master's file checks (`robopid.cosim.fmu.check_fmu`: ZIP
+    archive, safe member names, FMI 2.0, Co-Simulation); with ``require_binaries`` (what
+    `run_scenario` asks) also a binary for this platform, so that nothing runs when one is missing.
 
     Raises
     ------
@@ -1036,7 +1045,7 @@ def resolve_scenario(scenario: Scenario) -> ResolvedScenario:
         if not c.fmu.is_file():
             ck.add(f"components.{name}.fmu", f"FMU file not found: {c.fmu} (build it with `python build_fmus.py`)")
         else:
-            descriptions[name] = _read_description(c, ck)
+            descriptions[name] = _read_description(c, ck, require_binaries)
     if ck.problems:
         raise ScenarioError(ck.problems)
     resolved = _resolve(scenario, descriptions, ck)
@@ -1064,11 +1073,38 @@ class RunReport:
     metrics: tuple
     completed: tuple[str, ...]
     failures: Mapping[str, str]
+    resumed: tuple[str, ...] = ()
+    interrupted: str | None = None
+    partial_csv: Path | None = None
 
     @property
     def exit_code(self) -> int:
-        """0 when every variant completed, 1 otherwise."""
+        """0 when every variant completed, 1 when one failed, 130 after an interrupt (SIGINT, 128 + 2)."""
+        if self.interrupted is not None:
+            return EXIT_INTERRUPTED
         return 1 if self.failures else 0
+
+
+#: exit code of ``robopid run`` after Ctrl-C / SIGINT (the shell convention 128 + SIGINT)
+EXIT_INTERRUPTED = 130
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file next to ``path``, then rename it over ``path``."""
+    import tempfile
+
+    with tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False,
+                                     encoding="utf-8") as fh:
+        tmp = fh.name
+        try:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        except BaseException:
+            fh.close()
+            os.unlink(tmp)
+            raise
+    os.replace(tmp, path)
 
 
 def _signal(stim: StimulusSpec):
@@ -1092,64 +1128,150 @@ def _signal(stim: StimulusSpec):
                             seed=int(f["seed"]), filter=filt, order=int(f["order"]), mean=float(f["mean"]))
 
 
-def build_system(resolved: ResolvedScenario, label: str):
-    """The master's ``(System, Experiment)`` for the variant ``label`` of a resolved scenario."""
-    from robopid.cosim.algorithm import CouplingScheme
-    from robopid.cosim.connections import Connection
-    from robopid.cosim.master import Component, Experiment, System
+def _plain(value):
+    """Tuples -> lists, recursively (the job is JSON)."""
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    return value
 
+
+def variant_job(resolved: ResolvedScenario, label: str) -> dict:
+    """Everything needed to simulate variant ``label``, as plain JSON-compatible data.
+
+    Keys: ``components`` (name, fmu path, parameters, start values, step_multiple),
+    ``connections``, ``stimuli`` (target, kind, fields), ``experiment`` (start, stop, step in s,
+    algorithm), ``record`` and ``record_every``.  `system_from_job` builds the master's objects
+    from it; the isolated child process receives exactly this (as JSON, never a pickle).
+    """
     sc = resolved.scenario
     components = []
     for name, comp in sc.components.items():
         values = resolved.parameters[label][name]
         variables = resolved.variables[name]
-        params = {k: v for k, v in values.items() if variables[k].causality == "parameter"}
-        starts = {k: v for k, v in values.items() if variables[k].causality != "parameter"}
-        components.append(Component(name, comp.fmu, params, starts, comp.step_multiple))
-    connections = [Connection.between(c.source, c.target, c.gain, c.offset) for c in resolved.connections]
-    stimuli = [(s.target, _signal(s)) for s in resolved.stimuli]
-    scheme = CouplingScheme.JACOBI if sc.experiment.algorithm == "jacobi" else CouplingScheme.GAUSS_SEIDEL
-    experiment = Experiment(sc.experiment.start, sc.experiment.stop, sc.experiment.step, scheme)
+        components.append({
+            "name": name,
+            "fmu": str(comp.fmu),
+            "parameters": {k: v for k, v in values.items() if variables[k].causality == "parameter"},
+            "start": {k: v for k, v in values.items() if variables[k].causality != "parameter"},
+            "step_multiple": comp.step_multiple,
+        })
+    ex = sc.experiment
+    return _plain({
+        "label": label,
+        "components": components,
+        "connections": [{"source": c.source, "target": c.target, "gain": c.gain, "offset": c.offset}
+                        for c in resolved.connections],
+        "stimuli": [{"target": s.target, "kind": s.kind, "key": s.key, "fields": dict(s.fields)}
+                    for s in resolved.stimuli],
+        "experiment": {"start": ex.start, "stop": ex.stop, "step": ex.step, "algorithm": ex.algorithm},
+        "record": list(resolved.record),
+        "record_every": sc.record.every,
+    })
+
+
+def system_from_job(job: Mapping):
+    """The master's ``(System, Experiment)`` from a `variant_job` dictionary."""
+    from robopid.cosim.algorithm import CouplingScheme
+    from robopid.cosim.connections import Connection
+    from robopid.cosim.master import Component, Experiment, System
+
+    components = [Component(c["name"], Path(c["fmu"]), dict(c["parameters"]), dict(c["start"]),
+                            int(c["step_multiple"])) for c in job["components"]]
+    connections = [Connection.between(c["source"], c["target"], c["gain"], c["offset"]) for c in job["connections"]]
+    stimuli = [(s["target"], _signal(StimulusSpec(s["target"], s["kind"], _frozen(s["fields"]), s.get("key", ""))))
+               for s in job["stimuli"]]
+    ex = job["experiment"]
+    scheme = CouplingScheme.JACOBI if ex["algorithm"] == "jacobi" else CouplingScheme.GAUSS_SEIDEL
+    experiment = Experiment(float(ex["start"]), float(ex["stop"]), float(ex["step"]), scheme)
     return System(components, connections, stimuli), experiment
 
 
-def _variant_worker_main(job_file: str, result_file: str) -> int:  # pragma: no cover - runs in a child
-    """Child process: simulate the pickled job, print progress lines, pickle the outcome."""
-    import pickle
+def build_system(resolved: ResolvedScenario, label: str):
+    """The master's ``(System, Experiment)`` for the variant ``label`` of a resolved scenario."""
+    return system_from_job(variant_job(resolved, label))
 
-    with open(job_file, "rb") as fh:
-        system, experiment, record, every = pickle.load(fh)
+
+def _save_results(results, path: str) -> None:
+    """Results -> ``.npz`` of plain float arrays and a name array (read back with allow_pickle=False)."""
+    import numpy as np
+
+    with open(path, "wb") as fh:
+        np.savez(fh, time=np.asarray(results.time, dtype=np.float64),
+                 values=np.asarray(results.values, dtype=np.float64), names=np.asarray(list(results.names), dtype=str))
+
+
+def _load_results(path: str):
+    import numpy as np
+
+    from robopid.cosim.recorders import Results
+
+    with np.load(path, allow_pickle=False) as data:
+        return Results(data["time"].copy(), [str(n) for n in data["names"]], data["values"].copy())
+
+
+def _variant_worker_main(job_file: str, result_file: str) -> int:  # pragma: no cover - runs in a child
+    """Child process: simulate the JSON job, print progress lines, write the outcome.
+
+    The outcome is ``result_file`` (JSON: status "done" or "error", error kind, message,
+    time) and, for "done" (or an FMU error with partial rows), ``result_file + ".npz"``.  SIGINT
+    is ignored here: Ctrl-C in a terminal reaches the whole process group, and the parent
+    decides (it ends this process and keeps what is complete).
+    """
+    import json
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with open(job_file, encoding="utf-8") as fh:
+        job = json.load(fh)
+    outcome: dict = {"status": "done"}
     try:
         from robopid.cosim.master import simulate
 
         def progress(k, n):
             print(f"progress {k} {n}", flush=True)
 
-        outcome = ("done", simulate(system, experiment, record=record, record_every=every, progress=progress))
+        system, experiment = system_from_job(job)
+        results = simulate(system, experiment, record=job["record"], record_every=job["record_every"],
+                           progress=progress)
+        _save_results(results, result_file + ".npz")
     except Exception as exc:  # reported to the parent, which lists it as the variant's failure
-        outcome = ("error", type(exc).__name__, str(exc), getattr(exc, "time_s", None))
-    with open(result_file, "wb") as fh:
-        pickle.dump(outcome, fh)
+        outcome = {"status": "error", "kind": type(exc).__name__, "message": str(exc),
+                   "time_s": getattr(exc, "time_s", None)}
+        partial = getattr(exc, "partial_results", None)
+        if partial is not None and len(partial):
+            _save_results(partial, result_file + ".npz")
+            outcome["partial_rows"] = len(partial)
+    tmp = result_file + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(outcome, fh)
+    os.replace(tmp, result_file)
     return 0
 
 
 class VariantFailed(RobopidError):
-    """A variant's simulation failed (in a child process); ``time_s`` when the master knew it."""
+    """A variant's simulation failed (in a child process); ``time_s`` when the master knew it.
 
-    def __init__(self, kind: str, message: str, time_s: float | None = None):
+    ``partial_results`` holds the rows recorded before an FMU error (`robopid.cosim.Results`), or None.
+    """
+
+    def __init__(self, kind: str, message: str, time_s: float | None = None, partial_results=None):
         self.kind = kind
         self.time_s = time_s
+        self.partial_results = partial_results
         super().__init__(f"{kind}: {message}")
 
 
-def _simulate_isolated(system, experiment, record, every, progress):
-    """Run `simulate` in a fresh Python process; a crash of an FMU cannot take the caller down.
+def _simulate_isolated(job: Mapping, progress):
+    """Run `simulate` for a `variant_job` in a fresh Python process; an FMU crash cannot take the caller down.
 
     The child is ``python -c`` (not multiprocessing), so the caller's ``__main__`` is never
-    re-imported; the job and the result travel as pickles in a temporary directory.
+    re-imported; the job travels as JSON and the result as JSON + ``.npz`` (plain arrays, read
+    with ``allow_pickle=False``) in a temporary directory: nothing is unpickled.  On
+    KeyboardInterrupt (SIGINT in this process) the child is terminated and the interrupt re-raised.
     """
-    import os
-    import pickle
+    import json
     import subprocess
     import tempfile
 
@@ -1159,11 +1281,12 @@ def _simulate_isolated(system, experiment, record, every, progress):
     env = dict(os.environ)
     env["PYTHONPATH"] = package_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     with tempfile.TemporaryDirectory(prefix="robopid-variant-") as tmp:
-        job, result = os.path.join(tmp, "job.pickle"), os.path.join(tmp, "result.pickle")
-        with open(job, "wb") as fh:
-            pickle.dump((system, experiment, record, every), fh)
+        job_file, result = os.path.join(tmp, "job.json"), os.path.join(tmp, "result.json")
+        with open(job_file, "w", encoding="utf-8") as fh:
+            json.dump(job, fh)
         code = "import sys; from robopid.scenario import _variant_worker_main as m; sys.exit(m(sys.argv[1], sys.argv[2]))"
-        proc = subprocess.Popen([sys.executable, "-c", code, job, result], stdout=subprocess.PIPE, text=True, env=env)
+        proc = subprocess.Popen([sys.executable, "-c", code, job_file, result], stdout=subprocess.PIPE, text=True,
+                                env=env)
         try:
             for line in proc.stdout:
                 parts = line.split()
@@ -1172,17 +1295,25 @@ def _simulate_isolated(system, experiment, record, every, progress):
                         progress(int(parts[1]), int(parts[2]))
                 else:
                     sys.stdout.write(line)  # anything else the FMUs print
+        except BaseException:  # KeyboardInterrupt (or a failing progress callback): end the child first
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+            raise
         finally:
             proc.stdout.close()
             returncode = proc.wait()
         if not os.path.exists(result):
             raise VariantFailed("ProcessDied", f"the simulation process exited with code {returncode} "
                                 "without a result (FMU crash?)")
-        with open(result, "rb") as fh:
-            outcome = pickle.load(fh)
-    if outcome[0] == "done":
-        return outcome[1]
-    raise VariantFailed(outcome[1], outcome[2], outcome[3])
+        with open(result, encoding="utf-8") as fh:
+            outcome = json.load(fh)
+        rows = _load_results(result + ".npz") if os.path.exists(result + ".npz") else None
+    if outcome["status"] == "done":
+        return rows
+    raise VariantFailed(outcome["kind"], outcome["message"], outcome.get("time_s"), rows)
 
 
 def _columns(runs) -> dict:
@@ -1228,7 +1359,8 @@ def _tuning_lines(resolved: ResolvedScenario) -> list[str]:
     return lines
 
 
-def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path) -> str:
+def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path, resumed=(),
+             interrupted: str | None = None, partial_csv: Path | None = None) -> str:
     from robopid.metrics import format_metrics_markdown
 
     sc = resolved.scenario
@@ -1247,8 +1379,23 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
     for s in resolved.stimuli:
         lines.append(f"- `{s.target}`: {s.kind} " + ", ".join(f"{k} = {v!r}" for k, v in s.fields.items()))
     lines += ["", "## Variants", ""]
+    if resumed:
+        lines += [f"Resumed (`--resume`): {len(resumed)} variant(s) kept from the previous run, not re-run: "
+                  + ", ".join(f"`{lab}`" for lab in resumed), ""]
+    if interrupted is not None:
+        lines += [f"**INTERRUPTED** (SIGINT) during variant `{interrupted}`: results.csv holds the completed "
+                  "variants only; run again with `--resume` to finish.", ""]
     for v in sc.variants:
-        status = "completed" if v.label in completed else f"**FAILED**: {failures.get(v.label, 'not run')}"
+        if v.label in resumed:
+            status = "completed (previous run, resumed)"
+        elif v.label in completed:
+            status = "completed"
+        elif v.label == interrupted:
+            status = "**INTERRUPTED** (SIGINT; its partial rows are not in results.csv)"
+        elif interrupted is not None and v.label not in failures:
+            status = "not run (interrupted)"
+        else:
+            status = f"**FAILED**: {failures.get(v.label, 'not run')}"
         ov = ", ".join(f"{k} = {val!r}" for k, val in v.overrides.items()) or "no overrides"
         lines.append(f"- `{v.label}`: {ov} — {status}")
     tuning = _tuning_lines(resolved)
@@ -1272,6 +1419,9 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
     run_failures = {k: v for k, v in failures.items() if not k.startswith("metrics:")}
     if run_failures:
         lines += ["", "## Failures", ""] + [f"- `{k}`: {v}" for k, v in run_failures.items()]
+    if partial_csv is not None:
+        lines += ["", f"Rows recorded before the failure of the failed variant(s) are in `{partial_csv.name}` "
+                  "(not in results.csv)."]
     return "\n".join(lines) + "\n"
 
 
@@ -1288,7 +1438,9 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
         Show tqdm progress bars (variants, and steps of the running variant) on stderr.
     resume : bool
         Keep the variants already in ``out_dir/results.csv`` from a previous run of the
-        *same* scenario file (checked by its SHA-256) and run only the others.
+        *same* scenario file (checked by its SHA-256) and run only the others; each kept variant
+        is named on stderr ("already completed ... skipped"), in ``summary.md`` and in
+        ``RunReport.resumed``.
     isolate : bool
         Simulate each variant in its own Python process (default): an FMU that crashes or
         cannot be instantiated twice in one process cannot affect the other variants.
@@ -1298,7 +1450,12 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
     RunReport
         Paths written, metrics rows and failures.  A variant that fails does not stop the
         others: they complete and are written, the failure is listed in ``summary.md`` and
-        ``RunReport.exit_code`` is 1.
+        ``RunReport.exit_code`` is 1; rows an FMU recorded before its error go to ``partial.csv``.
+        KeyboardInterrupt (Ctrl-C, SIGINT) during a variant stops the run: the completed variants
+        stay in ``results.csv`` (the interrupted one's rows are dropped), ``summary.md`` says so,
+        ``RunReport.interrupted`` names the variant and ``exit_code`` is 130.
+        ``results.csv``, ``partial.csv`` and ``summary.md`` are written atomically (temporary file
+        in the same directory, then ``os.replace``).
 
     Raises
     ------
@@ -1312,7 +1469,7 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    resolved = resolve_scenario(scenario)
+    resolved = resolve_scenario(scenario, require_binaries=True)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     results_path = out_dir / "results.csv"
@@ -1329,10 +1486,16 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
                                          "comes from another version of this scenario (or none); run without "
                                          "--resume")])
         done = read_results_csv(results_path)
-    stamp_path.write_text(digest + "\n")
+    _write_text_atomic(stamp_path, digest + "\n")
     labels = [v.label for v in scenario.variants]
     failures: dict[str, str] = {}
     runs: dict = {lab: done[lab] for lab in labels if lab in done}
+    resumed = tuple(runs)
+    for lab in resumed:
+        print(f"robopid run: variant {lab!r} already completed in {results_path} (--resume): skipped",
+              file=sys.stderr, flush=True)
+    partials: dict = {}
+    interrupted: str | None = None
 
     bar = None
     if progress:
@@ -1356,32 +1519,47 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
                     _b.total = n
                     _b.update(k - _b.n)
             try:
-                system, experiment = build_system(resolved, label)
+                job = variant_job(resolved, label)
                 if isolate:
-                    runs[label] = _simulate_isolated(system, experiment, list(resolved.record),
-                                                     scenario.record.every, callback)
+                    runs[label] = _simulate_isolated(job, callback)
                 else:
                     from robopid.cosim.master import simulate
 
-                    runs[label] = simulate(system, experiment, record=list(resolved.record),
-                                           record_every=scenario.record.every, progress=callback)
+                    system, experiment = system_from_job(job)
+                    runs[label] = simulate(system, experiment, record=job["record"],
+                                           record_every=job["record_every"], progress=callback)
+            except KeyboardInterrupt:  # Ctrl-C: keep what is complete, drop this variant's partial rows
+                interrupted = label
+                break
             except Exception as exc:  # a failing variant must not lose the others
                 time_s = getattr(exc, "time_s", None)
                 where = f" at t = {time_s:.6g} s" if time_s is not None else ""
                 kind = exc.kind if isinstance(exc, VariantFailed) else type(exc).__name__
                 message = str(exc).split(": ", 1)[1] if isinstance(exc, VariantFailed) else str(exc)
                 failures[label] = f"{kind}{where}: {message}"
+                partial = getattr(exc, "partial_results", None)
+                if partial is not None and len(partial):
+                    partials[label] = partial
             finally:
                 if step_bar is not None:
                     step_bar.close()
             if bar is not None:
                 bar.update(1)
             ordered = [(lab, runs[lab]) for lab in labels if lab in runs]
-            if ordered:
+            if ordered and label in runs:
                 write_results_csv(results_path, ordered)
     finally:
         if bar is not None:
             bar.close()
+    if interrupted is not None:
+        print(f"robopid run: interrupted (SIGINT) during variant {interrupted!r}; results.csv holds the "
+              f"{len(runs)} completed variant(s); continue with --resume", file=sys.stderr, flush=True)
+    partial_path = out_dir / "partial.csv"
+    if partials:
+        names = next(iter(partials.values())).names
+        write_results_csv(partial_path, [(lab, r) for lab, r in partials.items() if r.names == names])
+    elif partial_path.exists():
+        partial_path.unlink()  # stale: from a previous run
 
     ordered = [(lab, runs[lab]) for lab in labels if lab in runs]
     rows: list = []
@@ -1402,6 +1580,8 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
 
         fig = scenario.figures
         title = fig.title or scenario.name
+        if interrupted is not None:  # Ctrl-C: leave quickly, no figures
+            fig = FiguresSpec(responses=False, torques=False)
         try:
             if fig.responses:
                 p = out_dir / "responses.png"
@@ -1416,8 +1596,8 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
         except MetricsError as exc:
             failures["metrics: figures"] = str(exc)
     summary = out_dir / "summary.md"
-    summary.write_text(_summary(resolved, rows, failures, [lab for lab, _ in ordered], figures, out_dir),
-                       encoding="utf-8")
+    _write_text_atomic(summary, _summary(resolved, rows, failures, [lab for lab, _ in ordered], figures, out_dir,
+                                         resumed, interrupted, partial_path if partials else None))
     return RunReport(
         out_dir=out_dir,
         results_csv=results_path if ordered else None,
@@ -1426,6 +1606,9 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
         metrics=tuple(rows),
         completed=tuple(lab for lab, _ in ordered),
         failures=_frozen(failures),
+        resumed=resumed,
+        interrupted=interrupted,
+        partial_csv=partial_path if partials else None,
     )
 
 
@@ -1433,7 +1616,8 @@ def run_command(argv: Sequence[str] | None = None) -> int:
     """``robopid run SCENARIO.toml [--out DIR] [--resume] [--no-progress]``; returns the exit code.
 
     Prints the metrics table; 0 when every variant completed, 1 when one failed,
-    2 for an invalid scenario (all problems printed to stderr).
+    2 for an invalid scenario (all problems printed to stderr), 130 after Ctrl-C / SIGINT
+    (results of the completed variants written; continue with ``--resume``).
     """
     import argparse
 
@@ -1464,6 +1648,9 @@ def run_from_args(args) -> int:
     except ScenarioError as exc:
         print(f"robopid run: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # outside a variant (loading, metrics): whatever was written stays
+        print("robopid run: interrupted (SIGINT)", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if report.metrics:
         print(format_metrics_markdown(report.metrics), end="")
     for label, message in report.failures.items():

@@ -163,12 +163,28 @@ def load_fmu(path: str | os.PathLike) -> FmuDescription:
         return description
 
 
-def _load_uncached(path: Path) -> FmuDescription:
+def check_fmu(path: str | os.PathLike, require_binary: bool = True):
+    """Check an FMU file without extracting it; return fmpy's ``ModelDescription``.
+
+    The same checks as `load_fmu` (file exists and is a sound ZIP archive, safe member names,
+    a well-formed ``modelDescription.xml`` of FMI 2.0 with a Co-Simulation interface, a binary
+    for this platform), for callers that only need the variables (scenario validation).
+
+    Raises
+    ------
+    FmuFileError
+        One line naming the file and what is wrong.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FmuFileError(f"{path}: no such FMU file")
+    if not path.is_file():
+        raise FmuFileError(f"{path}: not a file (expected an .fmu ZIP archive)")
     try:
         with zipfile.ZipFile(path) as archive:
             names = archive.namelist()
             corrupt = archive.testzip()
-    except (zipfile.BadZipFile, OSError) as exc:
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:  # ValueError/EOFError: truncated members
         raise FmuFileError(f"{path}: not a valid FMU (corrupt or not a ZIP archive: {exc})") from None
     if corrupt is not None:
         raise FmuFileError(f"{path}: corrupt archive member {corrupt!r}")
@@ -183,6 +199,9 @@ def _load_uncached(path: Path) -> FmuDescription:
     version = root.get("fmiVersion")
     if version != "2.0":
         raise FmuFileError(f"{path}: FMI version {version}, expected 2.0 (FMI 2.0 Co-Simulation)")
+    if root.find("CoSimulation") is None:
+        what = "Model Exchange only" if root.find("ModelExchange") is not None else "no interface element"
+        raise FmuFileError(f"{path}: no Co-Simulation interface ({what}); the master needs FMI 2.0 CS")
     try:
         md = read_model_description(str(path), validate=True)
     except Exception as exc:  # fmpy raises bare Exception / ValidationError / lxml errors
@@ -196,11 +215,17 @@ def _load_uncached(path: Path) -> FmuDescription:
         )
     identifier = md.coSimulation.modelIdentifier
     binary = f"binaries/{fmpy.platform}/{identifier}{fmpy.sharedLibraryExtension}"
-    if binary not in names:
+    if require_binary and binary not in names:
         platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
         raise FmuFileError(
             f"{path}: no binary for this platform ({binary} missing; has: {', '.join(platforms) or 'none'})"
         )
+    return md
+
+
+def _load_uncached(path: Path) -> FmuDescription:
+    md = check_fmu(path)
+    identifier = md.coSimulation.modelIdentifier
 
     variables: dict[str, Variable] = {}
     for sv in md.modelVariables:
@@ -435,4 +460,4 @@ class FmuInstance:
 
 
 
-__all__ = ["Variable", "FmuDescription", "FmuInstance", "load_fmu", "FmiCallFailed", "LOG_BUFFER_SIZE"]
+__all__ = ["Variable", "FmuDescription", "FmuInstance", "load_fmu", "check_fmu", "FmiCallFailed", "LOG_BUFFER_SIZE"]

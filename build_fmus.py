@@ -3,8 +3,12 @@
 
     python build_fmus.py                                  # every built-in robot
     python build_fmus.py --robot arm.urdf --name MyArm [--tip tool0] [--out DIR]
+    python build_fmus.py --robot arm.urdf --name MyArm --engines pinocchio,mujoco
 
-Writes <Name>Plant.fmu and <Name>Controller.fmu per robot and prints one line per FMU.
+Writes <Name>Plant.fmu and <Name>Controller.fmu per robot and prints one line per FMU; the
+default set adds the NeuroArm-3 plants on Pinocchio and MuJoCo (NeuroArm3PinocchioPlant.fmu,
+NeuroArm3MujocoPlant.fmu). --engines selects the engine plants to build (comma-separated
+"pinocchio", "mujoco", or "none"; default: none for --robot, both for the built-ins).
 """
 
 from __future__ import annotations
@@ -25,6 +29,9 @@ def main(argv=None) -> int:
     parser.add_argument("--name", help="FMU name prefix for --robot, e.g. MyArm")
     parser.add_argument("--tip", help="tip link of the chain (default: the URDF's only leaf)")
     parser.add_argument("--out", default="fmus", help="output folder (default: fmus)")
+    parser.add_argument("--engines", default=None,
+                        help="engine plants to build too: comma-separated pinocchio, mujoco, or none "
+                             "(default: none with --robot, both for the built-in NeuroArm-3)")
     parser.add_argument("--docs", action="store_true",
                         help="regenerate the variable tables in docs/fmus.md and exit")
     args = parser.parse_args(argv)
@@ -39,11 +46,18 @@ def main(argv=None) -> int:
         parser.error("--robot and --name go together")
     if args.tip and not args.robot:
         parser.error("--tip needs --robot")
+    if args.engines is None:
+        engines = () if args.robot else ("pinocchio", "mujoco")
+    elif args.engines.strip().lower() == "none":
+        engines = ()
+    else:
+        engines = tuple(e.strip() for e in args.engines.split(",") if e.strip())
     try:
         if args.robot:
-            build_robot_fmus(args.robot, args.name, tip=args.tip, dest_dir=args.out, progress=print)
+            build_robot_fmus(args.robot, args.name, tip=args.tip, dest_dir=args.out, progress=print,
+                             engines=engines)
         else:
-            build_builtin_fmus(args.out, progress=print)
+            build_builtin_fmus(args.out, progress=print, engines=engines)
     except RobopidError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -23,15 +23,21 @@ from ..errors import RobopidError, RobotDescriptionError
 from .model_description import rewrite_fmu
 from .robot_json import chain_to_dict, chain_to_json, joint_summary
 from .slave_base import ROBOT_FILE, requirements_txt
-from .variables import controller_variables, plant_variables
+from .variables import controller_variables, engine_plant_variables, plant_variables
 
 #: The robopid modules an FMU carries (relative to the package directory).
-PACKAGE_PARTS = ("__init__.py", "errors.py", "py.typed", "dynamics", "control", "fmu")
+#: ``engines`` is in every FMU: all robopid FMUs of a process share the first one's ``robopid``
+#: package, so an engine plant must find its modules in a controller's copy too.
+PACKAGE_PARTS = ("__init__.py", "errors.py", "py.typed", "dynamics", "control", "fmu", "engines")
 #: Model names of the built-in robots' FMUs: robot name -> FMU name prefix.
 BUILTIN_PREFIX = {"neuroarm3": "NeuroArm3", "neuroarm6": "NeuroArm6"}
 #: DefaultExperiment of every FMU: (startTime, stopTime, stepSize), s (the paper's scenario).
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)
 KINDS = ("plant", "controller")
+#: Third-party engines a plant FMU can be built on: engine -> (FMU name infix, slave class).
+ENGINE_PLANTS = {"pinocchio": ("Pinocchio", "PinocchioPlantSlave"), "mujoco": ("Mujoco", "MujocoPlantSlave")}
+#: Built-in robots whose engine plants ``build_builtin_fmus`` builds by default.
+BUILTIN_ENGINE_ROBOTS = ("neuroarm3",)
 
 
 class FmuBuildError(RobopidError, RuntimeError):
@@ -204,11 +210,16 @@ def _code_key(package: Path) -> str:
     return f"robopid-{_version()}-{digest.hexdigest()[:16]}"
 
 
-def variable_table(kind: str, robot_dict: dict) -> list:
-    """The variable table of an FMU of ``kind`` ("plant"/"controller") for a robot dict."""
+def variable_table(kind: str, robot_dict: dict, engine=None) -> list:
+    """The variable table of an FMU of ``kind`` ("plant"/"controller") for a robot dict.
+
+    ``engine`` ("pinocchio", "mujoco"; plants only): the table of that engine's plant.
+    """
     import math
 
     names, types, gravity, effort = joint_summary(robot_dict)
+    if kind == "plant" and engine is not None:
+        return engine_plant_variables(engine, names, types, gravity)
     if kind == "plant":
         return plant_variables(names, types, gravity)
     if kind == "controller":
@@ -216,7 +227,7 @@ def variable_table(kind: str, robot_dict: dict) -> list:
     raise FmuBuildError(f"FMU kind {kind!r}; expected one of {', '.join(KINDS)}")
 
 
-def build_fmu(kind: str, model, name: str, dest_dir="fmus") -> Path:
+def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_path=None) -> Path:
     """Build one FMU.
 
     Parameters:
@@ -225,6 +236,9 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus") -> Path:
             nominal model, the plant's description before ``mass_factor``).
         name: model identifier and file stem, e.g. "NeuroArm3Plant".
         dest_dir: output folder (created).
+        engine: None (our Rodrigues plant) or "pinocchio" / "mujoco": a plant on that engine
+            (:mod:`robopid.fmu.engine_plant`); needs ``urdf_path``, which the FMU carries.
+        urdf_path: the URDF file ``model`` was loaded from (engine plants only).
 
     Returns:
         Path of ``dest_dir/name.fmu``.
@@ -234,20 +248,39 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus") -> Path:
     if kind not in KINDS:
         raise FmuBuildError(f"FMU kind {kind!r}; expected one of {', '.join(KINDS)}")
     name = _check_name(name)
+    if engine is not None:
+        if kind != "plant" or engine not in ENGINE_PLANTS:
+            raise FmuBuildError(f"{name}: engine {engine!r} for kind {kind!r}; expected kind 'plant' and an "
+                                f"engine of {', '.join(ENGINE_PLANTS)}")
+        if urdf_path is None or not Path(urdf_path).is_file():
+            raise FmuBuildError(f"{name}: the {engine} plant needs the robot's URDF file, got urdf_path = "
+                                f"{urdf_path!r}")
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     robot_dict = chain_to_dict(model)
-    table = variable_table(kind, robot_dict)
+    table = variable_table(kind, robot_dict, engine)
     module = f"{name.lower()}_slave"
     base = "PlantSlave" if kind == "plant" else "ControllerSlave"
+    source_module = kind
+    extra_files = []
+    requirements = requirements_txt()
+    if engine is not None:
+        from .engine_plant import URDF_FILE, engine_requirements_txt
+
+        base = ENGINE_PLANTS[engine][1]
+        source_module = "engine_plant"
+        requirements += engine_requirements_txt(engine)
     with tempfile.TemporaryDirectory(prefix="robopid_fmu_") as tmp:
         stage = Path(tmp)
         script = stage / f"{module}.py"
         script.write_text(_SCRIPT.format(name=name, kind=kind, kind_title=kind.title(),
-                                         robot=model.name, module=kind, base=base),
+                                         robot=model.name, module=source_module, base=base),
                           encoding="utf-8")
         (stage / ROBOT_FILE).write_text(chain_to_json(model), encoding="utf-8")
-        (stage / "requirements.txt").write_text(requirements_txt(), encoding="utf-8")
+        (stage / "requirements.txt").write_text(requirements, encoding="utf-8")
+        if engine is not None:
+            shutil.copyfile(urdf_path, stage / URDF_FILE)
+            extra_files.append(stage / URDF_FILE)
         _copy_package(stage)
         (stage / "robopid_code.txt").write_text(_code_key(stage / "robopid"), encoding="ascii")
         saved_path = list(sys.path)
@@ -256,7 +289,7 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus") -> Path:
                 fmu = FmuBuilder.build_FMU(
                     script, dest=dest_dir / f"{name}.fmu",
                     project_files=[stage / "robopid", stage / ROBOT_FILE, stage / "requirements.txt",
-                                   stage / "robopid_code.txt"],
+                                   stage / "robopid_code.txt"] + extra_files,
                     canGetAndSetFMUstate=True, canSerializeFMUstate=True,
                     canHandleVariableCommunicationStepSize=True)
         except RobopidError as exc:
@@ -267,7 +300,8 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus") -> Path:
     version = _version()
     rewrite_fmu(
         fmu, table,
-        description=(f"{name}: " + ("Rodrigues-approach dynamics of the robot "
+        description=(f"{name}: " + (f"{ENGINE_PLANTS[engine][0]} dynamics of the robot " if engine else
+                                    "Rodrigues-approach dynamics of the robot "
                                     if kind == "plant" else
                                     "computed-torque + lambda-PID controller of the robot ")
                      + f"{model.name!r} ({model.n} joints), robopid {version}"),
@@ -298,8 +332,25 @@ def load_model(robot, tip=None):
         raise FmuBuildError(f"cannot read robot description {robot}: {exc}") from exc
 
 
-def build_robot_fmus(robot, name: str, tip=None, dest_dir="fmus", progress=None) -> list:
-    """Build ``<name>Plant.fmu`` and ``<name>Controller.fmu`` for a robot.
+def urdf_path_of(robot) -> Path:
+    """The URDF file of a built-in robot name or a URDF path."""
+    from ..robots import builtin_robots, builtin_urdf_path
+
+    if str(robot).lower().removesuffix(".urdf") in builtin_robots() and not Path(str(robot)).is_file():
+        return Path(builtin_urdf_path(str(robot)))
+    return Path(robot)
+
+
+def _check_engines(engines) -> tuple:
+    engines = tuple(engines or ())
+    for engine in engines:
+        if engine not in ENGINE_PLANTS:
+            raise FmuBuildError(f"engine {engine!r}; expected one of {', '.join(ENGINE_PLANTS)}")
+    return engines
+
+
+def build_robot_fmus(robot, name: str, tip=None, dest_dir="fmus", progress=None, engines=()) -> list:
+    """Build ``<name>Plant.fmu`` and ``<name>Controller.fmu`` for a robot (and engine plants).
 
     Parameters:
         robot: built-in robot name or path to a URDF file.
@@ -307,28 +358,41 @@ def build_robot_fmus(robot, name: str, tip=None, dest_dir="fmus", progress=None)
         tip: optional tip link of the chain (see :func:`robopid.load_robot`).
         dest_dir: output folder.
         progress: optional callable receiving one line per built FMU.
+        engines: third-party engines to build plants on as well ("pinocchio", "mujoco"):
+            ``<name>PinocchioPlant.fmu``, ``<name>MujocoPlant.fmu``, from the same URDF.
 
     Returns:
-        [plant path, controller path].
+        [plant path, controller path, engine plant paths...].
     """
     _check_name(name)
+    engines = _check_engines(engines)
     model = load_model(robot, tip=tip)
     paths = []
-    for kind in KINDS:
-        fmu_name = f"{name}{kind.title()}"
-        path = build_fmu(kind, model, fmu_name, dest_dir)
+    jobs = [(kind, f"{name}{kind.title()}", None) for kind in KINDS]
+    jobs += [("plant", f"{name}{ENGINE_PLANTS[e][0]}Plant", e) for e in engines]
+    for kind, fmu_name, engine in jobs:
+        path = build_fmu(kind, model, fmu_name, dest_dir, engine=engine,
+                         urdf_path=urdf_path_of(robot) if engine else None)
         paths.append(path)
         if progress is not None:
-            progress(f"built {path} ({kind} of {model.name!r}, {model.n} joints)")
+            what = f"{engine} plant" if engine else kind
+            progress(f"built {path} ({what} of {model.name!r}, {model.n} joints)")
     return paths
 
 
-def build_builtin_fmus(dest_dir="fmus", progress=None) -> list:
-    """Build the plant and controller FMUs of every built-in robot into ``dest_dir``."""
+def build_builtin_fmus(dest_dir="fmus", progress=None, engines=("pinocchio", "mujoco")) -> list:
+    """Build the FMUs of every built-in robot into ``dest_dir``.
+
+    Plant and controller of each robot, and for the robots of :data:`BUILTIN_ENGINE_ROBOTS`
+    (NeuroArm-3) the plants on ``engines`` too (``NeuroArm3PinocchioPlant.fmu``,
+    ``NeuroArm3MujocoPlant.fmu``).
+    """
     from ..robots import builtin_robots
 
+    engines = _check_engines(engines)
     paths = []
     for robot in builtin_robots():
         prefix = BUILTIN_PREFIX.get(robot, robot.title().replace("_", ""))
-        paths += build_robot_fmus(robot, prefix, dest_dir=dest_dir, progress=progress)
+        paths += build_robot_fmus(robot, prefix, dest_dir=dest_dir, progress=progress,
+                                  engines=engines if robot in BUILTIN_ENGINE_ROBOTS else ())
     return paths

@@ -310,3 +310,45 @@ def update_docs_tables(text: str) -> str:
             raise ValueError(f"docs/fmus.md has no '<!-- begin {tag} table' marker")
         text = pattern.sub(lambda m: m.group(1) + table + m.group(2), text)
     return text
+
+
+#: Integer codes of the MuJoCo plant's ``integrator`` parameter (MuJoCo's ``opt.integrator``).
+MUJOCO_INTEGRATORS = {1: "RK4", 2: "implicitfast", 3: "implicit", 4: "Euler"}
+#: Default MuJoCo timestep of the MuJoCo plant, s (RK4: 10 steps per 1 ms communication step).
+DEFAULT_MUJOCO_TIMESTEP_S = 1e-4
+#: Engines a plant FMU can be built on (besides our own plant): name -> integrator codes.
+ENGINE_PLANTS = {"pinocchio": INTEGRATORS, "mujoco": MUJOCO_INTEGRATORS}
+
+
+def engine_plant_variables(engine, joint_names, joint_types, gravity=(0.0, 0.0, -9.81)) -> list:
+    """The variables of a plant FMU on a third-party engine ("pinocchio" or "mujoco").
+
+    The plant contract of :func:`plant_variables` (``tau``, ``tau_dist``, ``q``, ``qd``,
+    ``qdd``, ``ee``, ``mass_factor``, ``q0``, ``qd0``, ``gravity``, in the same order and with
+    the same names, units and causalities) without our plant's optional friction parameters,
+    followed by the engine's options: Pinocchio ``integrator`` (1 = RK4, 2 = adaptive DOP853),
+    ``max_substep``, ``tolerance``; MuJoCo ``integrator`` (:data:`MUJOCO_INTEGRATORS`) and
+    ``timestep``.
+
+    Returns:
+        list of :class:`Variable`, in value-reference order.
+    """
+    if engine not in ENGINE_PLANTS:
+        raise ValueError(f"engine {engine!r}; expected one of {', '.join(ENGINE_PLANTS)}")
+    skip = {"viscous_friction", "coulomb_friction", "integrator", "max_substep", "tolerance"}
+    rows = [v for v in plant_variables(joint_names, joint_types, gravity) if v.group not in skip]
+    if engine == "pinocchio":
+        rows += [v for v in plant_variables(joint_names, joint_types, gravity)
+                 if v.group in ("integrator", "max_substep", "tolerance")]
+        return rows
+    codes = ", ".join(f"{k} = {v}" for k, v in MUJOCO_INTEGRATORS.items())
+    rows.append(Variable(
+        name="integrator", type="Integer", causality="parameter", variability="fixed",
+        group="integrator", start=1,
+        description=f"MuJoCo integrator (opt.integrator): {codes}"))
+    rows.append(Variable(
+        name="timestep", type="Real", causality="parameter", variability="fixed",
+        group="timestep", unit="s", start=DEFAULT_MUJOCO_TIMESTEP_S,
+        description="largest MuJoCo timestep; each communication step is split into equal "
+                    "MuJoCo steps <= timestep"))
+    return rows

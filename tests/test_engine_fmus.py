@@ -1,0 +1,175 @@
+"""Plant FMUs on Pinocchio and MuJoCo against our plant FMU, in the paper's closed loop (marked ``fmu``).
+
+Same URDF, same controller FMU, the paper's Fig. 6 settings (λ = 0.1 s, q0 = (0, π/4, 0),
+q_ref = 1 rad, unit load disturbance on joint 1 from t = 2 s, h = 1 ms, Gauss–Seidel,
+5 s). Every closed loop runs in a subprocess of its own (pythonfmu 0.7 cannot re-instantiate
+an FMU in one process; see tests/test_fmu_built.py).
+
+References, all independent of the engine under test:
+
+* our plant FMU (Rodrigues dynamics, RK4 with 1 ms substeps) for the Pinocchio plant, which
+  integrates with the same RK4 rule, so only the dynamics differ (ABA vs Rodrigues): 1e-8 rad;
+* our plant FMU with the adaptive DOP853 at 1e-12 for the MuJoCo plant, whose RK4 runs at
+  its own ``timestep``: its error is RK4's global error, O(timestep⁴);
+* the analytic nominal response (λs/4 + 1)/(λs + 1)⁴ (scipy.signal) for every plant.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.fmu
+
+HERE = Path(__file__).resolve().parent
+SRC = HERE.parent / "src"
+Q0 = [0.0, math.pi / 4, 0.0]
+LAMBDA = 0.1
+STOP, STEP, T_DIST = 5.0, 1e-3, 2.0
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    """NeuroArm-3 plant, controller and engine plants built once: {"plant", "controller", "pinocchio", "mujoco"}."""
+    from fmpy.validation import validate_fmu
+
+    from robopid.fmu.builder import build_robot_fmus
+
+    out = tmp_path_factory.mktemp("engine_fmus")
+    paths = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=out, engines=("pinocchio", "mujoco"))
+    for path in paths:
+        assert validate_fmu(str(path)) == [], path
+    return dict(zip(("plant", "controller", "pinocchio", "mujoco"), map(str, paths)))
+
+
+def closed_loop(plant, controller, mass_factor=1.0, plant_parameters=None, stop=STOP):
+    """Simulate the paper's loop in this process; {"time": [...], "q": [[...] per joint]}."""
+    from robopid.cosim import Component, Constant, CouplingScheme, Experiment, Step, System, simulate
+
+    params = {f"q0[{i + 1}]": v for i, v in enumerate(Q0)}
+    params.update({f"mass_factor[{i + 1}]": mass_factor for i in range(3)})
+    params.update(plant_parameters or {})
+    names = [f"q[{i + 1}]" for i in range(3)] + [f"qd[{i + 1}]" for i in range(3)]
+    connections = [(f"plant.{n}", f"controller.{n}") for n in names]
+    connections += [(f"controller.tau[{i + 1}]", f"plant.tau[{i + 1}]") for i in range(3)]
+    from robopid.cosim import Connection
+
+    system = System(
+        components=[Component("plant", plant, parameters=params),
+                    Component("controller", controller, parameters={"lambda": LAMBDA})],
+        connections=[Connection.between(a, b) for a, b in connections],
+        stimuli={**{f"controller.q_ref[{i + 1}]": Constant(1.0) for i in range(3)},
+                 "plant.tau_dist[1]": Step(time_s=T_DIST, before=0.0, after=1.0)})
+    results = simulate(system, Experiment(0.0, stop, STEP, CouplingScheme.GAUSS_SEIDEL),
+                       record=[f"plant.q[{i + 1}]" for i in range(3)])
+    return {"time": results.time.tolist(), "q": [results[f"plant.q[{i + 1}]"].tolist() for i in range(3)]}
+
+
+def run_loop(*args, **kwargs):
+    """:func:`closed_loop` in a fresh Python; arrays back: (time (N,), q (3, N))."""
+    code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
+            f"import test_engine_fmus as m; a, k = json.loads(sys.argv[1]); "
+            f"print('RESULT=' + json.dumps(m.closed_loop(*a, **k)))")
+    proc = subprocess.run([sys.executable, "-c", code, json.dumps([args, kwargs])], capture_output=True,
+                          text=True, timeout=600, cwd=str(HERE))
+    assert proc.returncode == 0, f"closed loop {args} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
+    out = json.loads(line[len("RESULT="):])
+    return np.array(out["time"]), np.array(out["q"])
+
+
+def analytic_response(time):
+    """Unit step response of (λs/4 + 1)/(λs + 1)⁴ at ``time`` (s), shape (N,)."""
+    from scipy import signal
+
+    num = [LAMBDA / 4, 1.0]
+    den = np.polynomial.polynomial.polypow([1.0, LAMBDA], 4)[::-1]
+    _, y = signal.step(signal.lti(num, den), T=time)
+    return y
+
+
+def overshoot(time, q, start):
+    """Overshoot of each joint's step to 1 rad before the disturbance, fraction of the step."""
+    before = time < T_DIST
+    return np.array([(q[i, before].max() - 1.0) / (1.0 - start[i]) for i in range(3)])
+
+
+# -- results shared by the tests (each loop simulated once) ---------------------------------------
+@pytest.fixture(scope="module")
+def loops(fmus):
+    cache = {}
+
+    def get(plant, mass_factor=1.0, **params):
+        key = (plant, mass_factor, tuple(sorted(params.items())))
+        if key not in cache:
+            cache[key] = run_loop(fmus[plant], fmus["controller"], mass_factor, params)
+        return cache[key]
+
+    return get
+
+
+@pytest.mark.parametrize("mass_factor", [1.0, 1.3])
+def test_pinocchio_plant_matches_our_plant(loops, mass_factor):
+    t, ours = loops("plant", mass_factor)
+    t2, pin = loops("pinocchio", mass_factor)
+    assert np.array_equal(t, t2)
+    dq = np.abs(pin - ours).max()
+    print(f"Pinocchio vs our plant, mass factor {mass_factor}: max |dq| = {dq:.3e} rad")
+    assert dq < 1e-8
+
+
+def test_mujoco_plant_converges_to_the_reference_with_its_timestep(loops):
+    """MuJoCo RK4's global error is O(timestep⁴): each halving divides |Δq| by ~16 (≥ 8 asserted)."""
+    _, reference = loops("plant", 1.0, integrator=2, tolerance=1e-12)
+    errors = {}
+    for timestep in (1e-3, 5e-4, 2.5e-4):
+        _, q = loops("mujoco", 1.0, timestep=timestep)
+        errors[timestep] = float(np.abs(q - reference).max())
+    print("MuJoCo RK4 vs DOP853 reference, max |dq| by timestep:", errors)
+    e = list(errors.values())
+    assert e[0] < 1e-11  # one RK4 step per 1 ms communication step, as our plant's default
+    assert e[1] < e[0] / 8  # 4th order: ~16 measured
+    assert e[2] < e[1] / 4  # 2.5e-4 s reaches the rounding floor (~1e-15 rad)
+
+
+def test_mujoco_default_timestep_agrees_with_our_plant(loops):
+    """Default timestep 0.1 ms: MuJoCo's error ~1e-13; what is left is our plant's RK4 at 1 ms."""
+    _, ours = loops("plant", 1.0)
+    _, reference = loops("plant", 1.0, integrator=2, tolerance=1e-12)
+    _, mj = loops("mujoco", 1.0)
+    ours_error = np.abs(ours - reference).max()
+    dq = np.abs(mj - ours).max()
+    print(f"MuJoCo (0.1 ms) vs our plant: max |dq| = {dq:.3e} rad; our plant vs DOP853: {ours_error:.3e}")
+    assert dq < 1e-8
+    assert np.abs(mj - reference).max() < 1e-10
+
+
+@pytest.mark.parametrize("plant", ["plant", "pinocchio", "mujoco"])
+def test_nominal_closed_loop_meets_the_analytic_response(loops, plant):
+    t, q = loops(plant, 1.0)
+    before = t < T_DIST
+    y = analytic_response(t[before])
+    for i in range(3):
+        expected = Q0[i] + (1.0 - Q0[i]) * y
+        err = np.abs(q[i, before] - expected).max() / abs(1.0 - Q0[i])
+        assert err < 0.01, f"{plant} joint {i + 1}: max deviation {err:.3%} of the step"
+
+
+def test_mass_variation_behaviour_agrees_across_plants(loops):
+    """+30 % masses: overshoot per joint and the change of the response agree across plants."""
+    plants = ("plant", "pinocchio", "mujoco")
+    shoots = {p: overshoot(*loops(p, 1.3), Q0) for p in plants}
+    effect = {p: loops(p, 1.3)[1] - loops(p, 1.0)[1] for p in plants}
+    print("overshoot at +30 % per joint:", {p: v.tolist() for p, v in shoots.items()})
+    print("max |q(+30 %) - q(nominal)| per joint:", {p: np.abs(v).max(axis=1).tolist() for p, v in effect.items()})
+    for p in ("pinocchio", "mujoco"):
+        np.testing.assert_allclose(shoots[p], shoots["plant"], atol=1e-6)
+        np.testing.assert_allclose(effect[p], effect["plant"], atol=1e-9)
+    # the mass variation changes the response at all (else the comparison says nothing)
+    assert np.abs(effect["plant"]).max() > 1e-3

@@ -1,0 +1,511 @@
+"""Reliability of the scenario layer and ``robopid run``: bad scenarios, failing variants, SIGINT,
+``--resume``, atomic results and determinism.
+
+Two tiny pythonfmu FMUs are built once per module: a double-integrator plant whose ``do_step``
+can fail at a chosen time (``fail_at_s``), crash its process (``mass_factor < 0``) or run slowly
+(``slow`` times the ``ROBOPID_TOY_DELAY_S`` environment variable, per step), and a PD controller.
+``robopid run`` is called in a subprocess where the exit code matters.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robopid.scenario import EXIT_INTERRUPTED, ScenarioError, parse_scenario, run_scenario
+
+pytestmark = pytest.mark.fmu
+
+TOY_PLANT = '''
+import os
+import time
+
+from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+
+
+class RelPlant(Fmi2Slave):
+    """m qdd = tau with an exact zero-order-hold step; failures and delays on request."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.v = {"q": 0.0, "qd": 0.0, "tau": 0.0, "q0": 0.0, "mass_factor": 1.0, "fail_at_s": -1.0, "slow": 0.0}
+        self.started = False
+        C, V = Fmi2Causality, Fmi2Variability
+        for name, caus, var in (("tau[1]", C.input, V.continuous), ("q[1]", C.output, V.continuous),
+                                ("qd[1]", C.output, V.continuous), ("q0[1]", C.parameter, V.fixed),
+                                ("mass_factor[1]", C.parameter, V.fixed), ("fail_at_s", C.parameter, V.fixed),
+                                ("slow", C.parameter, V.fixed)):
+            key = name.split("[")[0]
+            self.register_variable(Real(name, causality=caus, variability=var,
+                                        getter=self._getter(key), setter=self._setter(key)))
+        self.delay = float(os.environ.get("ROBOPID_TOY_DELAY_S", "0"))
+
+    def _getter(self, name):
+        def get():
+            return self.v["q0"] if name == "q" and not self.started else self.v[name]
+        return get
+
+    def _setter(self, name):
+        def set_(value):
+            self.v[name] = value
+        return set_
+
+    def exit_initialization_mode(self):
+        self.v["q"] = self.v["q0"]
+        self.started = True
+
+    def do_step(self, current_time, step_size):
+        m = self.v["mass_factor"]
+        if m < 0:
+            os._exit(3)  # a crashing FMU (only ever run in a child process)
+        if 0 <= self.v["fail_at_s"] <= current_time + 1e-12:
+            raise RuntimeError(f"injected fault at t = {current_time}")
+        if self.v["slow"] > 0 and self.delay > 0:
+            time.sleep(self.delay * self.v["slow"])
+        a = self.v["tau"] / m
+        self.v["q"] += self.v["qd"] * step_size + 0.5 * a * step_size ** 2
+        self.v["qd"] += a * step_size
+        return True
+'''
+
+TOY_CONTROLLER = '''
+from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+
+
+class RelController(Fmi2Slave):
+    """PD: tau = (q_ref - q)/lambda^2 - 2 qd/lambda."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.v = {"q": 0.0, "qd": 0.0, "q_ref": 0.0, "lambda": 0.5}
+        C, V = Fmi2Causality, Fmi2Variability
+        for name in ("q", "qd", "q_ref"):
+            self.register_variable(Real(f"{name}[1]", causality=C.input, variability=V.continuous,
+                                        getter=self._getter(name), setter=self._setter(name)))
+        self.register_variable(Real("lambda", causality=C.parameter, variability=V.fixed,
+                                    getter=self._getter("lambda"), setter=self._setter("lambda")))
+        self.register_variable(Real("tau[1]", causality=C.output, variability=V.continuous, getter=self._tau))
+
+    def _tau(self):
+        lam = self.v["lambda"]
+        return (self.v["q_ref"] - self.v["q"]) / lam ** 2 - 2.0 * self.v["qd"] / lam
+
+    def _getter(self, name):
+        return lambda: self.v[name]
+
+    def _setter(self, name):
+        def set_(value):
+            self.v[name] = value
+        return set_
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+
+def _declare_no_feedthrough(fmu: Path) -> None:
+    """The plant's q, qd do not depend on tau directly (pythonfmu lists no dependencies = all inputs)."""
+    with zipfile.ZipFile(fmu) as zf:
+        items = {n: zf.read(n) for n in zf.namelist()}
+    xml = items["modelDescription.xml"].decode()
+    import re
+
+    xml = re.sub(r'(<Outputs>.*?</Outputs>)', lambda m: m.group(1).replace('"/>', '" dependencies=""/>'), xml,
+                 flags=re.S)
+    items["modelDescription.xml"] = xml.encode()
+    with zipfile.ZipFile(fmu, "w") as zf:
+        for name, data in items.items():
+            zf.writestr(name, data)
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory):
+    pythonfmu = pytest.importorskip("pythonfmu")
+    root = tmp_path_factory.mktemp("rel_toy")
+    out = root / "fmus"
+    out.mkdir()
+    for name, src in (("RelPlant", TOY_PLANT), ("RelController", TOY_CONTROLLER)):
+        script = root / f"{name}.py"
+        script.write_text(src)
+        pythonfmu.FmuBuilder.build_FMU(script, dest=out)
+    _declare_no_feedthrough(out / "RelPlant.fmu")
+    assert zipfile.ZipFile(out / "RelPlant.fmu").read("modelDescription.xml").decode().count('dependencies=""') == 2
+    return out
+
+
+BASE = """
+[scenario]
+name = "rel"
+[components.plant]
+fmu = "{fmus}/RelPlant.fmu"
+[components.plant.parameters]
+q0 = [0.25]
+[components.controller]
+fmu = "{fmus}/RelController.fmu"
+[components.controller.parameters]
+lambda = 0.5
+[[stimuli]]
+target = "controller.q_ref"
+kind = "constant"
+value = [1.0]
+{noise}
+[experiment]
+stop = {stop}
+step = 0.01
+[metrics]
+reference = 1.0
+[figures]
+responses = false
+torques = false
+{variants}
+"""
+
+NOISE = """
+[[stimuli]]
+target = "controller.q"
+kind = "noise"
+std = [1.0e-3]
+cutoff_hz = 10.0
+seed = [{seed}]
+"""
+
+
+def variants(*specs):
+    """specs: (label, {"plant.mass_factor": 1.0, ...})."""
+    out = ""
+    for label, values in specs:
+        out += f'[[variants]]\nlabel = "{label}"\n' + "".join(f'"{k}" = {v!r}\n' for k, v in values.items())
+    return out
+
+
+def write(tmp_path, toy, specs, stop=2.0, noise=None, name="s.toml"):
+    path = tmp_path / name
+    path.write_text(BASE.format(fmus=toy.as_posix(), stop=stop, variants=variants(*specs),
+                                noise=NOISE.format(seed=noise) if noise is not None else ""))
+    return path
+
+
+def robopid_run(*args, env=None, timeout=300, **kwargs):
+    return subprocess.run([sys.executable, "-m", "robopid.cli", "run", *map(str, args), "--no-progress"],
+                          capture_output=True, text=True, timeout=timeout, env=env, **kwargs)
+
+
+def variants_in(csv: Path) -> list[str]:
+    return list(dict.fromkeys(line.split(",", 1)[0] for line in csv.read_text().splitlines()[1:]))
+
+
+def rows_of(csv: Path, label: str) -> list[str]:
+    return [line for line in csv.read_text().splitlines()[1:] if line.split(",", 1)[0] == label]
+
+
+# --- bad scenarios: every problem listed with its location, nothing runs --------------------------
+
+STRUCTURAL = """
+[scenario]
+name = 1
+colour = "red"
+[components.plant]
+fmu = "{fmus}/RelPlant.fmu"
+step_multiple = "2"
+[components.controller]
+fmu = "{fmus}/RelController.fmu"
+[[stimuli]]
+target = "controller.q_ref"
+kind = "constant"
+[[stimuli]]
+target = "controller.q_ref"
+kind = "sinus"
+amplitude = 1.0
+[experimnt]
+stop = 1.0
+[experiment]
+step = "fast"
+[record]
+every = 0
+[[variants]]
+"plant.mass_factor" = [1.0]
+[[variants]]
+label = "g"
+"gripper.mass" = 1.0
+[metrics]
+tolerance = 2.0
+"""
+
+STRUCTURAL_PROBLEMS = [
+    ("scenario.name", "expected a string, got integer 1"),
+    ("scenario.colour", "unknown key"),
+    ("experimnt", "unknown section; did you mean 'experiment'?"),
+    ("components.plant.step_multiple", "expected a integer, got string '2'"),
+    ("stimuli[1].value", "missing required field of a constant stimulus"),
+    ("stimuli[2].kind", "unknown stimulus kind 'sinus'"),
+    ("experiment.stop", "missing required number value"),
+    ("experiment.step", "expected a number, got string 'fast'"),
+    ("record.every", "must be >= 1, got 0"),
+    ("variants[1].label", "missing required string value"),
+    ("variants[2].gripper.mass", "unknown component 'gripper'"),
+    ("metrics.tolerance", "must be in (0, 1), got 2.0"),
+]
+
+NAMES = """
+[components.plant]
+fmu = "{fmus}/RelPlant.fmu"
+[components.plant.parameters]
+mass_factr = [1.0]
+[components.controller]
+fmu = "{fmus}/RelController.fmu"
+[components.controller.parameters]
+lambda = "fast"
+[[stimuli]]
+target = "controller.q_reff"
+kind = "constant"
+value = [1.0]
+[experiment]
+stop = 1.0
+step = 0.1
+[record]
+variables = ["plant.q", "plant.qdd"]
+[[variants]]
+label = "ok"
+"plant.mass_factor" = [1.0]
+[[variants]]
+label = "typo"
+"plant.masss" = 2.0
+[[variants]]
+label = "output"
+"plant.q[1]" = 1.0
+[[variants]]
+label = "index"
+"plant.mass_factor[3]" = 1.0
+[[variants]]
+label = "type"
+"controller.lambda" = true
+"""
+
+NAME_PROBLEMS = [
+    ("components.plant.parameters.mass_factr", "RelPlant.fmu has no variable 'mass_factr'; did you mean 'mass_factor'?"),
+    ("components.controller.parameters.lambda", "lambda is Real, got string 'fast'"),
+    ("stimuli[1].target", "RelController.fmu has no variable 'q_reff'; did you mean 'q_ref'?"),
+    ("record.variables[2]", "RelPlant.fmu has no variable 'qdd'"),
+    ("variants[2].plant.masss", "RelPlant.fmu has no variable 'masss'"),
+    ("variants[3].plant.q", "q[1] cannot be set: causality output"),
+    ("variants[4].plant.mass_factor", "mass_factor[3]: index out of range, RelPlant.fmu has mass_factor[1..1]"),
+    ("variants[5].controller.lambda", "lambda is Real, got boolean True"),
+]
+
+
+@pytest.mark.parametrize("text, expected", [(STRUCTURAL, STRUCTURAL_PROBLEMS), (NAMES, NAME_PROBLEMS)],
+                         ids=["structure", "names"])
+def test_bad_scenario_lists_every_problem_with_its_location_and_runs_nothing(toy, tmp_path, text, expected):
+    path = tmp_path / "bad.toml"
+    path.write_text(text.format(fmus=toy.as_posix()))
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(path.read_text(), path)
+    got = [(p.key, p.message) for p in info.value.problems]
+    for key, message in expected:
+        assert any(k == key and message in m for k, m in got), (key, message, got)
+    assert len(got) == len(expected), got
+    out = tmp_path / "out"
+    proc = robopid_run(path, "--out", out)
+    assert proc.returncode == 2
+    assert f"{len(expected)} problem(s) in scenario" in proc.stderr
+    for key, message in expected:
+        assert f"{path}: {key}: " in proc.stderr and message in proc.stderr
+    assert not out.exists()  # rejected before anything ran
+
+
+@pytest.mark.parametrize("text, where", [
+    ("[experiment\nstop = 1", "invalid TOML"),
+    ("import os\nos.system('touch PWNED')", "invalid TOML"),
+    ('[experiment]\nstop = 1.0\nstep = 0.1\n[components.p]\nfmu = "x.fmu"\n[components.p.parameters]\n'
+     'k = {a = 1}', "components.p.parameters.k: expected a number, boolean, string or array, got table"),
+])
+def test_scenario_files_are_toml_data_never_code(tmp_path, text, where):
+    path = tmp_path / "code.toml"
+    path.write_text(text)
+    proc = robopid_run(path, "--out", tmp_path / "out", cwd=tmp_path)
+    assert proc.returncode == 2 and where in proc.stderr, proc.stderr
+    assert not (tmp_path / "PWNED").exists()
+
+
+# --- fault injection: a failing variant, an FMU error mid-run, a crash -----------------------------
+
+def test_failing_variants_do_not_lose_the_others(toy, tmp_path):
+    path = write(tmp_path, toy, [("a", {"plant.mass_factor": [1.0]}),
+                                 ("midrun", {"plant.fail_at_s": 0.5}),
+                                 ("crash", {"plant.mass_factor": [-1.0]}),
+                                 ("c", {"plant.mass_factor": [2.0]})])
+    out = tmp_path / "out"
+    proc = robopid_run(path, "--out", out)
+    assert proc.returncode == 1, proc.stderr
+    assert "variant 'midrun' failed: CosimError at t = 0.5 s" in proc.stderr
+    assert "injected fault at t = 0.5" in proc.stderr  # the FMU's own log message, passed on
+    assert "variant 'crash' failed: ProcessDied" in proc.stderr and "exited with code 3" in proc.stderr
+    assert variants_in(out / "results.csv") == ["a", "c"]
+    assert len(rows_of(out / "results.csv", "a")) == len(rows_of(out / "results.csv", "c")) == 201
+    summary = (out / "summary.md").read_text()
+    assert summary.count("**FAILED**") == 2 and "## Failures" in summary
+    assert "- `midrun`: CosimError at t = 0.5 s" in summary and "- `crash`: ProcessDied" in summary
+    # what was kept of the FMU error mid-run: its rows before the failure, in partial.csv only
+    assert variants_in(out / "partial.csv") == ["midrun"]
+    times = [float(line.split(",")[1]) for line in rows_of(out / "partial.csv", "midrun")]
+    np.testing.assert_allclose(times, 0.01 * np.arange(len(times)), atol=1e-12)
+    assert 0.49 <= times[-1] <= 0.5
+    assert "partial.csv" in summary
+    # the completed variants are exactly what a clean run of them alone gives
+    clean = write(tmp_path, toy, [("a", {"plant.mass_factor": [1.0]}), ("c", {"plant.mass_factor": [2.0]})],
+                  name="clean.toml")
+    assert robopid_run(clean, "--out", tmp_path / "clean").returncode == 0
+    assert (tmp_path / "clean" / "results.csv").read_bytes() == (out / "results.csv").read_bytes()
+    assert not (tmp_path / "clean" / "partial.csv").exists()
+
+
+# --- SIGINT and --resume -----------------------------------------------------------------------------
+
+def _wait_for(predicate, proc, timeout_s=120.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.05)
+    return False
+
+
+def test_sigint_keeps_completed_variants_and_resume_skips_them(toy, tmp_path):
+    specs = [("a", {"plant.mass_factor": [1.0]}), ("b", {"plant.mass_factor": [2.0]}),
+             ("slow", {"plant.slow": 1.0}), ("d", {"plant.mass_factor": [3.0]})]
+    path = write(tmp_path, toy, specs)
+    out = tmp_path / "out"
+    env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05")  # 200 steps x 50 ms: the slow variant takes 10 s
+    proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(path), "--out", str(out),
+                             "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        ok = _wait_for(lambda: (out / "results.csv").is_file() and variants_in(out / "results.csv") == ["a", "b"],
+                       proc)
+        assert ok, proc.communicate()
+        time.sleep(1.0)  # well inside the slow variant
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == EXIT_INTERRUPTED == 130, stderr
+    assert "interrupted (SIGINT) during variant 'slow'" in stderr and "Traceback" not in stderr
+    assert variants_in(out / "results.csv") == ["a", "b"]  # the interrupted variant's rows are excluded
+    assert not list(out.glob(".*.tmp"))
+    summary = (out / "summary.md").read_text()
+    assert "**INTERRUPTED** (SIGINT) during variant `slow`" in summary
+    assert "- `d`: no overrides" not in summary and "`d`: plant.mass_factor[1] = 3.0 — not run (interrupted)" in summary
+    kept = {lab: rows_of(out / "results.csv", lab) for lab in ("a", "b")}
+
+    # --resume: a and b are kept (named on stderr and in the summary), slow and d are run
+    again = robopid_run(path, "--out", out, "--resume", env=dict(os.environ, ROBOPID_TOY_DELAY_S="0"))
+    assert again.returncode == 0, again.stderr
+    for lab in ("a", "b"):
+        assert f"variant '{lab}' already completed in {out / 'results.csv'} (--resume): skipped" in again.stderr
+    assert "'slow' already" not in again.stderr and "'d' already" not in again.stderr
+    assert variants_in(out / "results.csv") == ["a", "b", "slow", "d"]
+    for lab in ("a", "b"):
+        assert rows_of(out / "results.csv", lab) == kept[lab]
+    summary = (out / "summary.md").read_text()
+    assert "Resumed (`--resume`): 2 variant(s) kept from the previous run, not re-run: `a`, `b`" in summary
+    assert "completed (previous run, resumed)" in summary and "INTERRUPTED" not in summary
+
+
+def test_keyboard_interrupt_in_process_keeps_completed(toy, tmp_path, monkeypatch):
+    """The same contract without subprocesses: run_scenario returns a report with exit code 130."""
+    import robopid.scenario as scenario_mod
+    from robopid.cosim.recorders import Results
+
+    calls = []
+
+    def fake(job, progress):
+        calls.append(job["label"])
+        if job["label"] == "b":
+            raise KeyboardInterrupt
+        names = job["record"]
+        t = np.arange(3) * 0.01
+        return Results(t, names, np.zeros((3, len(names))))
+
+    monkeypatch.setattr(scenario_mod, "_simulate_isolated", fake)
+    path = write(tmp_path, toy, [("a", {}), ("b", {}), ("c", {})])
+    report = run_scenario(path, tmp_path / "out", progress=False)
+    assert calls == ["a", "b"] and report.interrupted == "b" and report.exit_code == 130
+    assert report.completed == ("a",) and variants_in(tmp_path / "out" / "results.csv") == ["a"]
+
+
+# --- atomic writes -------------------------------------------------------------------------------------
+
+def test_interrupted_results_write_leaves_the_old_file_intact(toy, tmp_path, monkeypatch):
+    import robopid.cosim.recorders as recorders
+    from robopid.cosim.recorders import Results, write_results_csv
+
+    target = tmp_path / "results.csv"
+    runs = [(lab, Results(np.arange(1000) * 0.01, ["p.q[1]"], np.full((1000, 1), k))) for k, lab in
+            enumerate(("a", "b", "c"))]
+    write_results_csv(target, runs[:1])
+    before = target.read_bytes()
+    real = recorders._format_block
+    written = []
+
+    def failing(label, results):
+        if written:
+            raise OSError(28, "No space left on device (injected)")
+        written.append(label)
+        return real(label, results)
+
+    monkeypatch.setattr(recorders, "_format_block", failing)
+    with pytest.raises(OSError, match="injected"):
+        write_results_csv(target, runs)
+    assert target.read_bytes() == before  # the old complete file, not a truncated new one
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv"]  # no temp file left
+    monkeypatch.setattr(recorders, "_format_block", lambda label, r: (_ for _ in ()).throw(KeyboardInterrupt()))
+    with pytest.raises(KeyboardInterrupt):
+        write_results_csv(tmp_path / "fresh.csv", runs)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv"]  # no file with the final name
+
+    # and in a run: a writer failing on the second variant keeps results.csv of the first
+    path = write(tmp_path, toy, [("a", {}), ("b", {})], stop=0.1)
+    calls = []
+    real_write = recorders.write_results_csv
+
+    def write_once(p, items):
+        calls.append(len(items))
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device (injected)")
+        return real_write(p, items)
+
+    monkeypatch.setattr(recorders, "_format_block", real)
+    monkeypatch.setattr(recorders, "write_results_csv", write_once)
+    with pytest.raises(OSError, match="injected"):
+        run_scenario(path, tmp_path / "out", progress=False)
+    assert variants_in(tmp_path / "out" / "results.csv") == ["a"]
+    assert not list((tmp_path / "out").glob(".*.tmp"))
+
+
+# --- determinism -----------------------------------------------------------------------------------------
+
+def test_seeded_noise_run_twice_is_byte_identical(toy, tmp_path):
+    specs = [("lambda=0.5", {"controller.lambda": 0.5}), ("lambda=0.1", {"controller.lambda": 0.1})]
+    path = write(tmp_path, toy, specs, noise=11)
+    first = run_scenario(path, tmp_path / "one", progress=False)
+    second = run_scenario(path, tmp_path / "two", progress=False)
+    assert first.exit_code == second.exit_code == 0
+    one, two = (tmp_path / "one" / "results.csv").read_bytes(), (tmp_path / "two" / "results.csv").read_bytes()
+    assert one == two
+    # the noise is really in it: another seed changes the torques, no noise is different again
+    other = write(tmp_path, toy, specs, noise=12, name="other.toml")
+    run_scenario(other, tmp_path / "other", progress=False)
+    quiet = write(tmp_path, toy, specs, name="quiet.toml")
+    run_scenario(quiet, tmp_path / "quiet", progress=False)
+    assert len({one, (tmp_path / "other" / "results.csv").read_bytes(),
+                (tmp_path / "quiet" / "results.csv").read_bytes()}) == 3

@@ -160,7 +160,52 @@ def _configure_run(parser: argparse.ArgumentParser) -> None:
 def _run_run(args: argparse.Namespace) -> int:
     from robopid.scenario import run_from_args
 
+    if str(args.scenario).endswith(".ssp"):
+        return _run_ssp(args)
     return run_from_args(args)
+
+
+# ----------------------------------------------------------------------------- export-ssp
+
+
+def _configure_export_ssp(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        "Write one variant of a scenario as an SSP 1.0 archive (SystemStructure.ssd, FMUs under "
+        "resources/, parameter bindings); `robopid run OUT.ssp` runs it again. See docs/ssp.md."
+    )
+    parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
+    parser.add_argument("out", metavar="OUT.ssp", help="archive to write")
+    parser.add_argument("--variant", metavar="LABEL", default=None, help="variant to bind (default: the first)")
+
+
+def _run_export_ssp(args: argparse.Namespace) -> int:
+    from robopid.scenario import ScenarioError
+    from robopid.ssp import SspError, export_ssp
+
+    try:
+        path = export_ssp(args.scenario, args.out, variant=args.variant)
+    except (ScenarioError, SspError) as exc:
+        print(f"{PROG} export-ssp: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0
+
+
+def _run_ssp(args: argparse.Namespace) -> int:
+    """``robopid run OUT.ssp``: the archive's system with our master (results.csv in --out)."""
+    from robopid.cosim.errors import CosimConfigError, CosimError
+    from robopid.ssp import SspError, run_ssp
+
+    try:
+        path = run_ssp(args.scenario, args.out, progress=args.progress)
+    except (SspError, CosimConfigError) as exc:
+        print(f"{PROG} run: {exc}", file=sys.stderr)
+        return 2
+    except CosimError as exc:
+        print(f"{PROG} run: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote {path}")
+    return 0
 
 
 # ----------------------------------------------------------------------------- table and entry
@@ -168,7 +213,9 @@ def _run_run(args: argparse.Namespace) -> int:
 
 COMMANDS: dict[str, Command] = {
     "tune": Command(help="λ-tuning: gains, Ms, Mn; pick λ from a spec", configure=_configure_tune, run=_run_tune),
-    "run": Command(help="run a scenario file (TOML)", configure=_configure_run, run=_run_run),
+    "run": Command(help="run a scenario file (TOML) or an SSP archive (.ssp)", configure=_configure_run, run=_run_run),
+    "export-ssp": Command(help="write a scenario variant as an SSP 1.0 archive", configure=_configure_export_ssp,
+                          run=_run_export_ssp),
 }
 
 

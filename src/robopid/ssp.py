@@ -1,0 +1,710 @@
+"""SSP 1.0 export and import of a scenario variant (System Structure and Parameterization).
+
+``export_ssp(scenario, out, variant)`` writes one ``.ssp`` archive:
+
+* ``SystemStructure.ssd`` — one ``ssd:Component`` per FMU (the FMU files under ``resources/``),
+  connectors with their type and unit (``ssd:Units`` with the SI base-unit exponents), one
+  ``ssd:Connection`` per scalar connection (``ssc:LinearTransformation factor/offset`` where the
+  scenario gives a gain or offset), one system-level ``ssd:ParameterBinding`` with the variant's
+  values inline (``ssd:ParameterValues/ssv:ParameterSet``, names ``component.variable``), and
+  ``ssd:DefaultExperiment startTime/stopTime`` with a ``org.robopid.experiment`` annotation that
+  holds what SSP 1.0 has no attribute for (step size, coupling scheme, recorded names).
+* Stimuli: a ``constant`` stimulus becomes a start-value binding of its input.  Time-varying
+  stimuli (step, ramp, sine, table) cannot be written in plain SSP; they become outputs of a
+  generated pythonfmu source FMU ``resources/RobopidStimuli.fmu`` (component ``stimuli``) connected
+  to the targets.  It holds the stimuli sampled on the experiment grid (exactly the values the
+  master would apply) and outputs, at its current time ``t``, the sample of the grid point at or
+  before ``t`` (``floor((t - t0)/h + 1e-6)``, clamped), so accumulated float time in other tools
+  does not move a step by one point.  ``noise`` stimuli (added to a connection) and
+  ``step_multiple > 1`` have no SSP equivalent and are refused with :class:`SspError`.
+
+Connectors are declared for parameters that are bound (kind ``parameter``), for connected inputs
+and outputs, and for the recorded outputs.  Inputs that are only given a start value (constant
+stimuli) get *no* connector: fmpy's SSP loop sets every declared input connector before every
+step (0.0 when unconnected), which would overwrite the start value.
+
+``read_ssp(path)`` reads such an archive (or any flat SSP 1.0 archive of FMI 2.0 co-simulation
+FMUs with system- or component-level inline/``.ssv`` parameter bindings) back into the master's
+``System`` and ``Experiment``; ``robopid run OUT.ssp`` runs it (:func:`run_ssp`).
+
+``simulate_fmpy_semantics`` runs a system with our master under the exact loop semantics of
+``fmpy.ssp.simulation.simulate_ssp`` (see its docstring) — used to check the export against fmpy.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import json
+import math
+import os
+import re
+import shutil
+import sys
+import tempfile
+import threading
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+from xml.sax.saxutils import escape, quoteattr
+
+import numpy as np
+
+from robopid.errors import RobopidError
+
+__all__ = [
+    "SspError",
+    "SspSystem",
+    "export_ssp",
+    "read_ssp",
+    "run_ssp",
+    "simulate_fmpy_semantics",
+    "STIMULUS_COMPONENT",
+]
+
+STIMULUS_COMPONENT = "stimuli"
+_STIM_MODEL = "RobopidStimuli"
+_ANNOTATION_TYPE = "org.robopid.experiment"
+_NS_ROBOPID = "urn:robopid:ssp:1"
+_NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+}
+
+
+class SspError(RobopidError, ValueError):
+    """A scenario that cannot be exported to SSP, or an SSP archive that cannot be run."""
+
+
+# ----------------------------------------------------------------------------- units
+
+_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_DERIVED = {"N": {"kg": 1, "m": 1, "s": -2}, "Hz": {"s": -1}, "J": {"kg": 1, "m": 2, "s": -2},
+            "W": {"kg": 1, "m": 2, "s": -3}, "g": {"kg": 1}}
+_FACTOR = {"g": 1e-3}
+
+
+def _base_unit(unit: str) -> tuple[dict[str, int], float] | None:
+    """SI base exponents and factor of a unit string like ``N.m``, ``rad/s2``, ``1/s`` (None: unknown)."""
+    exps: dict[str, int] = {}
+    factor = 1.0
+    parts = unit.split("/")
+    if len(parts) > 2:
+        return None
+    for sign, part in zip((1, -1), parts):
+        for token in part.split("."):
+            if token in ("1", ""):
+                continue
+            m = re.fullmatch(r"([A-Za-z]+)(-?\d+)?", token)
+            if m is None:
+                return None
+            name, power = m.group(1), int(m.group(2) or 1)
+            if name in _BASE:
+                exps[name] = exps.get(name, 0) + sign * power
+            elif name in _DERIVED:
+                for b, e in _DERIVED[name].items():
+                    exps[b] = exps.get(b, 0) + sign * power * e
+                factor *= _FACTOR.get(name, 1.0) ** (sign * power)
+            else:
+                return None
+    return {k: v for k, v in exps.items() if v}, factor
+
+
+# ----------------------------------------------------------------------------- export
+
+
+_STIM_SCRIPT = '''"""Source FMU generated by robopid.ssp: the scenario's time-varying stimuli, sampled on its grid."""
+
+import json
+import math
+import os
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+NAMES = {names!r}
+UNITS = {units!r}
+
+
+class {model}(Fmi2Slave):
+    author = "robopid"
+    description = "time-varying stimuli of a robopid scenario (table on the experiment grid, held)"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        with open(os.path.join(self.resources, "stimuli.json")) as fh:
+            spec = json.load(fh)
+        self._t0 = float(spec["start"])
+        self._h = float(spec["step"])
+        self._table = spec["values"]
+        self._last = len(self._table[0]) - 1
+        self._k = 0
+        for i, name in enumerate(NAMES):
+            self.register_variable(Real(name, causality=Fmi2Causality.output,
+                                        variability=Fmi2Variability.continuous,
+                                        getter=lambda i=i: self._table[i][self._k]))
+
+    def _at(self, t):
+        k = math.floor((t - self._t0) / self._h + 1e-6)
+        self._k = min(max(k, 0), self._last)
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._at(start_time)
+
+    def do_step(self, current_time, step_size):
+        self._at(current_time + step_size)
+        return True
+
+    def to_xml(self, model_options=None):
+        root = super().to_xml(model_options or {{}})
+        position = list(root).index(root.find("CoSimulation")) + 1
+        defs = Element("UnitDefinitions")
+        for unit in sorted(set(u for u in UNITS if u)):
+            SubElement(defs, "Unit", name=unit)
+        if len(defs):
+            root.insert(position, defs)
+        index_of = {{}}
+        for index, sv in enumerate(root.find("ModelVariables"), start=1):
+            index_of[sv.get("name")] = index
+            if sv.get("name") in NAMES and UNITS[NAMES.index(sv.get("name"))]:
+                sv.find("Real").set("unit", UNITS[NAMES.index(sv.get("name"))])
+        structure = root.find("ModelStructure")
+        outputs = structure.find("Outputs")
+        initial = Element("InitialUnknowns")
+        for unknown in outputs:
+            unknown.set("dependencies", "")
+            SubElement(initial, "Unknown", index=unknown.get("index"), dependencies="")
+        structure.insert(list(structure).index(outputs) + 1, initial)
+        return root
+'''
+
+
+def _stim_output_name(target: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_]", "_", target).strip("_")
+
+
+def _build_stimulus_fmu(targets: Sequence[str], units: Sequence[str | None], times: np.ndarray,
+                        samples: np.ndarray, start_s: float, step_s: float, dest_dir: Path) -> Path:
+    """Build the source FMU of the time-varying stimuli (pythonfmu) into ``dest_dir``."""
+    from pythonfmu.builder import FmuBuilder
+
+    names = [_stim_output_name(t) for t in targets]
+    with tempfile.TemporaryDirectory(prefix="robopid-stim-") as tmp:
+        script = Path(tmp) / f"{_STIM_MODEL}.py"
+        script.write_text(_STIM_SCRIPT.format(names=names, units=list(units), model=_STIM_MODEL))
+        data = Path(tmp) / "stimuli.json"
+        data.write_text(json.dumps({"start": start_s, "step": step_s, "targets": list(targets),
+                                    "values": [[float(v) for v in row] for row in samples]}))
+        fmu = FmuBuilder.build_FMU(script, dest=dest_dir, project_files=[data])
+    return Path(fmu)
+
+
+def _fmt_value(type_name: str, value) -> str:
+    if type_name == "Real":
+        return repr(float(value))
+    if type_name in ("Integer", "Enumeration"):
+        return str(int(value))
+    if type_name == "Boolean":
+        return "true" if bool(value) else "false"
+    return str(value)
+
+
+@dataclass(frozen=True)
+class _Conn:
+    source: str
+    target: str
+    gain: float | None
+    offset: float
+
+
+def export_ssp(scenario, out, variant: str | None = None) -> Path:
+    """Write one variant of a scenario as an SSP 1.0 archive.
+
+    Parameters
+    ----------
+    scenario : Scenario or str or Path
+        A parsed scenario (:func:`robopid.scenario.load_scenario`) or a scenario file.
+    out : str or Path
+        The ``.ssp`` file to write (its directory is created; written atomically).
+    variant : str, optional
+        Label of the variant whose values are bound (default: the first variant, or
+        ``nominal`` when the scenario has none).
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ScenarioError
+        The scenario is invalid or an FMU is missing.
+    SspError
+        Unknown ``variant``; a ``noise`` stimulus or ``step_multiple > 1`` (no SSP equivalent).
+    """
+    from robopid.cosim.fmu import load_fmu
+    from robopid.cosim.stimuli import Constant
+    from robopid.scenario import Scenario, build_system, load_scenario, resolve_scenario
+
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    resolved = resolve_scenario(sc)
+    labels = list(resolved.parameters)
+    label = labels[0] if variant is None else variant
+    if label not in resolved.parameters:
+        raise SspError(f"export-ssp: scenario '{sc.name}' has no variant {label!r}; expected one of {labels}")
+    system, experiment = build_system(resolved, label)
+    out = Path(out)
+    if out.suffix != ".ssp":
+        raise SspError(f"export-ssp: output file {str(out)!r} must end in '.ssp'")
+
+    descriptions = {c.name: load_fmu(c.fmu_path) for c in system.components}
+    for comp in system.components:
+        if comp.step_multiple != 1:
+            raise SspError(f"export-ssp: component '{comp.name}' has step_multiple = {comp.step_multiple}; "
+                           "SSP 1.0 has no multi-rate communication, expected 1")
+    if STIMULUS_COMPONENT in descriptions:
+        raise SspError(f"export-ssp: component name '{STIMULUS_COMPONENT}' is reserved for the stimulus FMU")
+
+    connections = [_Conn(c.source, c.destination, c.gain, c.offset) for c in system.connections]
+    connected = {c.target for c in connections}
+    bindings: dict[str, tuple[str, object]] = {}  # "comp.var" -> (type, value)
+    for comp in system.components:
+        for var, value in {**comp.parameters, **comp.start_values}.items():
+            bindings[f"{comp.name}.{var}"] = (descriptions[comp.name].variables[var].type, value)
+
+    dynamic: list[tuple[str, object]] = []
+    for target, signal in system.stimulus_list():
+        kind = type(signal).__name__
+        if kind == "GaussianNoise":
+            raise SspError(f"export-ssp: the noise stimulus on {target!r} is added to a connection; "
+                           "SSP 1.0 cannot express it (remove it from the scenario to export)")
+        if target in connected:
+            raise SspError(f"export-ssp: stimulus on {target!r} adds to a connection; SSP cannot express it")
+        if isinstance(signal, Constant):
+            comp, var = target.split(".", 1)
+            bindings[target] = (descriptions[comp].variables[var].type, float(signal.value))
+        else:
+            dynamic.append((target, signal))
+
+    n_steps = int(round((experiment.stop_s - experiment.start_s) / experiment.step_size_s))
+    times = experiment.start_s + experiment.step_size_s * np.arange(n_steps + 1)
+    record = list(resolved.record)
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="robopid-ssp-") as tmp:
+        stim_fmu = None
+        stim_units: list[str | None] = []
+        if dynamic:
+            targets = [t for t, _ in dynamic]
+            for t in targets:
+                comp, var = t.split(".", 1)
+                stim_units.append(descriptions[comp].variables[var].unit)
+            samples = np.array([np.asarray(s.sample(times, experiment.step_size_s), dtype=float)
+                                for _, s in dynamic])
+            stim_fmu = _build_stimulus_fmu(targets, stim_units, times, samples, experiment.start_s,
+                                           experiment.step_size_s, Path(tmp))
+            for t in targets:
+                connections.append(_Conn(f"{STIMULUS_COMPONENT}.{_stim_output_name(t)}", t, None, 0.0))
+            stim_desc = load_fmu(stim_fmu)
+        if dynamic:
+            descriptions = {**descriptions, STIMULUS_COMPONENT: stim_desc}
+        ssd = _ssd_xml(sc.name, system, descriptions, connections, bindings, experiment, record,
+                       sc.record.every, stim_desc if dynamic else None, label)
+        tmp_out = out.with_name(out.name + ".tmp")
+        with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("SystemStructure.ssd", ssd)
+            for comp in system.components:
+                z.write(comp.fmu_path, f"resources/{comp.name}.fmu")
+            if stim_fmu is not None:
+                z.write(stim_fmu, f"resources/{_STIM_MODEL}.fmu")
+        os.replace(tmp_out, out)
+    return out
+
+
+def _connector(name: str, kind: str, var) -> str:
+    type_name = var.type
+    if type_name == "Real":
+        unit = f" unit={quoteattr(var.unit)}" if var.unit else ""
+        body = f"<ssc:Real{unit}/>"
+    elif type_name == "Enumeration":
+        body = "<ssc:Integer/>"
+    else:
+        body = f"<ssc:{type_name}/>"
+    return f'          <ssd:Connector name={quoteattr(name)} kind="{kind}">{body}</ssd:Connector>\n'
+
+
+def _ssd_xml(name, system, descriptions, connections, bindings, experiment, record, every, stim_desc, label) -> str:
+    comps = [(c.name, f"resources/{c.name}.fmu", descriptions[c.name]) for c in system.components]
+    if stim_desc is not None:
+        comps.append((STIMULUS_COMPONENT, f"resources/{_STIM_MODEL}.fmu", stim_desc))
+    used: dict[str, set[str]] = {n: set() for n, _, _ in comps}
+    for c in connections:
+        for ref in (c.source, c.target):
+            comp, var = ref.split(".", 1)
+            used[comp].add(var)
+    for ref in record:
+        comp, var = ref.split(".", 1)
+        if descriptions[comp].variables[var].causality == "output":
+            used[comp].add(var)
+    for ref, _ in bindings.items():
+        comp, var = ref.split(".", 1)
+        if descriptions[comp].variables[var].causality == "parameter":
+            used[comp].add(var)
+    units: set[str] = set()
+    lines = []
+    for cname, source, desc in comps:
+        lines.append(f'      <ssd:Component name={quoteattr(cname)} type="application/x-fmu-sharedlibrary" '
+                     f'source={quoteattr(source)}>\n        <ssd:Connectors>\n')
+        for var in desc.variables.values():  # modelDescription order
+            if var.name not in used[cname] or var.type == "String":
+                continue
+            kind = {"parameter": "parameter", "input": "input", "output": "output",
+                    "calculatedParameter": "calculatedParameter"}.get(var.causality, "unspecified")
+            lines.append(_connector(var.name, kind, var))
+            if var.type == "Real" and var.unit:
+                units.add(var.unit)
+        lines.append("        </ssd:Connectors>\n      </ssd:Component>\n")
+    conn_lines = []
+    for c in connections:
+        se, sc_ = c.source.split(".", 1)
+        ee, ec = c.target.split(".", 1)
+        attrs = f"startElement={quoteattr(se)} startConnector={quoteattr(sc_)} endElement={quoteattr(ee)} endConnector={quoteattr(ec)}"
+        if c.gain is None and c.offset == 0.0:
+            conn_lines.append(f"      <ssd:Connection {attrs}/>\n")
+        else:
+            factor = 1.0 if c.gain is None else float(c.gain)
+            conn_lines.append(f'      <ssd:Connection {attrs} suppressUnitConversion="true">'
+                              f'<ssc:LinearTransformation factor="{factor!r}" offset="{float(c.offset)!r}"/>'
+                              "</ssd:Connection>\n")
+    params = []
+    for ref, (type_name, value) in bindings.items():
+        t = "Integer" if type_name == "Enumeration" else type_name
+        params.append(f'            <ssv:Parameter name={quoteattr(ref)}><ssv:{t} value={quoteattr(_fmt_value(type_name, value))}/></ssv:Parameter>\n')
+    unit_lines = []
+    for unit in sorted(units):
+        base = _base_unit(unit)
+        if base is None:
+            unit_lines.append(f"    <ssc:Unit name={quoteattr(unit)}><ssc:BaseUnit/></ssc:Unit>\n")
+            continue
+        exps, factor = base
+        attrs = "".join(f' {k}="{v}"' for k, v in exps.items()) + (f' factor="{factor!r}"' if factor != 1.0 else "")
+        unit_lines.append(f"    <ssc:Unit name={quoteattr(unit)}><ssc:BaseUnit{attrs}/></ssc:Unit>\n")
+    scheme = experiment.scheme.value if hasattr(experiment.scheme, "value") else str(experiment.scheme)
+    rec = " ".join(record)
+    return (
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        f'<ssd:SystemStructureDescription xmlns:ssd="{_NS["ssd"]}" xmlns:ssc="{_NS["ssc"]}" '
+        f'xmlns:ssv="{_NS["ssv"]}" version="1.0" name={quoteattr(name)} '
+        f'description={quoteattr(f"robopid scenario {name}, variant {label}")} generationTool="robopid">\n'
+        f'  <ssd:System name="root">\n'
+        f'    <ssd:ParameterBindings>\n      <ssd:ParameterBinding>\n        <ssd:ParameterValues>\n'
+        f'          <ssv:ParameterSet version="1.0" name={quoteattr(label)}>\n          <ssv:Parameters>\n'
+        + "".join(params)
+        + "          </ssv:Parameters>\n          </ssv:ParameterSet>\n        </ssd:ParameterValues>\n"
+        "      </ssd:ParameterBinding>\n    </ssd:ParameterBindings>\n"
+        "    <ssd:Elements>\n" + "".join(lines) + "    </ssd:Elements>\n"
+        + ("    <ssd:Connections>\n" + "".join(conn_lines) + "    </ssd:Connections>\n" if conn_lines else "")
+        + "  </ssd:System>\n"
+        + ("  <ssd:Units>\n" + "".join(unit_lines) + "  </ssd:Units>\n" if unit_lines else "")
+        + f'  <ssd:DefaultExperiment startTime="{experiment.start_s!r}" stopTime="{experiment.stop_s!r}">\n'
+        f'    <ssd:Annotations><ssc:Annotation type="{_ANNOTATION_TYPE}">'
+        f'<robopid:Experiment xmlns:robopid="{_NS_ROBOPID}" stepSize="{experiment.step_size_s!r}" '
+        f'algorithm="{scheme}" variant={quoteattr(label)} recordEvery="{int(every)}" '
+        f"record={quoteattr(rec)}/></ssc:Annotation></ssd:Annotations>\n"
+        "  </ssd:DefaultExperiment>\n"
+        "</ssd:SystemStructureDescription>\n"
+    )
+
+
+# ----------------------------------------------------------------------------- import
+
+
+@dataclass(frozen=True)
+class SspSystem:
+    """An SSP archive read back for the master.
+
+    ``system`` and ``experiment`` as for :func:`robopid.cosim.simulate`; ``record`` the names
+    to record (from the robopid annotation, else every output); ``record_every`` its stride;
+    ``name`` the SSD name; ``variant`` the bound variant's label (or the SSD name).
+    """
+
+    name: str
+    variant: str
+    system: object
+    experiment: object
+    record: tuple[str, ...] | None
+    record_every: int
+
+
+_extract_dirs: list[str] = []
+
+
+@atexit.register
+def _remove_extract_dirs() -> None:
+    for d in _extract_dirs:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _parse_value(type_name: str, text: str, where: str):
+    try:
+        if type_name == "Real":
+            return float(text)
+        if type_name in ("Integer", "Enumeration"):
+            return int(text)
+        if type_name == "Boolean":
+            if text.lower() in ("true", "1"):
+                return True
+            if text.lower() in ("false", "0"):
+                return False
+            raise ValueError(text)
+    except (TypeError, ValueError):
+        raise SspError(f"{where}: value {text!r} is not a valid {type_name}") from None
+    return text
+
+
+def read_ssp(path, step_size_s: float | None = None, scheme=None) -> SspSystem:
+    """Read an SSP 1.0 archive into the master's System and Experiment.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.ssp`` file (validated against the SSD schema by fmpy's ``read_ssd``).
+    step_size_s : float, optional
+        Communication step, s (default: the robopid annotation's ``stepSize``).
+    scheme : CouplingScheme or str, optional
+        Default: the annotation's ``algorithm``, else Jacobi (fmpy's SSP loop).
+
+    Returns
+    -------
+    SspSystem
+
+    Raises
+    ------
+    SspError
+        Not a readable SSP archive, schema-invalid SSD, nested systems, non-FMU components,
+        no step size, parameter names that match no component.
+    """
+    from xml.etree import ElementTree as ET
+
+    from fmpy.ssp.ssd import read_ssd
+
+    from robopid.cosim.algorithm import CouplingScheme
+    from robopid.cosim.connections import Connection
+    from robopid.cosim.fmu import load_fmu
+    from robopid.cosim.master import Component, Experiment, System
+
+    path = Path(path)
+    if not path.is_file():
+        raise SspError(f"SSP archive {str(path)!r} does not exist")
+    try:
+        ssd = read_ssd(str(path), validate=True)
+        with zipfile.ZipFile(path) as z:
+            root = ET.fromstring(z.read("SystemStructure.ssd"))
+    except zipfile.BadZipFile:
+        raise SspError(f"{path}: not an SSP archive (not a ZIP file)") from None
+    except KeyError:
+        raise SspError(f"{path}: no SystemStructure.ssd in the archive") from None
+    except Exception as exc:  # lxml/fmpy schema errors
+        raise SspError(f"{path}: {exc}") from None
+
+    top = ssd.system
+    from fmpy.ssp.ssd import Component as SsdComponent
+
+    for el in top.elements:
+        if not isinstance(el, SsdComponent):
+            raise SspError(f"{path}: element '{el.name}' is a {type(el).__name__}; only flat systems of FMU components are supported")
+        if el.type not in (None, "application/x-fmu-sharedlibrary"):
+            raise SspError(f"{path}: component '{el.name}' has type {el.type!r}; expected application/x-fmu-sharedlibrary")
+
+    tmp = tempfile.mkdtemp(prefix="robopid-ssp-")
+    _extract_dirs.append(tmp)
+    with zipfile.ZipFile(path) as z:
+        for member in z.namelist():
+            if member.startswith("/") or ".." in Path(member).parts or "\\" in member:
+                raise SspError(f"{path}: unsafe archive member name {member!r}")
+        z.extractall(tmp)
+
+    descs = {}
+    for el in top.elements:
+        fmu_path = Path(tmp) / el.source
+        if not fmu_path.is_file():
+            raise SspError(f"{path}: component '{el.name}': source {el.source!r} is not in the archive")
+        descs[el.name] = (fmu_path, load_fmu(fmu_path))
+
+    values: dict[str, dict[str, object]] = {n: {} for n in descs}
+
+    def bind(bindings, prefix_component: str | None):
+        for b in bindings:
+            prefix = b.prefix or ""
+            for pset in b.parameterValues:
+                for p in pset.parameters:
+                    full = prefix + p.name
+                    if prefix_component is not None:
+                        comp, var = prefix_component, full
+                    else:
+                        comp, _, var = full.partition(".")
+                    where = f"{path}: parameter {full!r}"
+                    if comp not in descs:
+                        raise SspError(f"{where}: no component '{comp}'; expected one of {sorted(descs)}")
+                    variables = descs[comp][1].variables
+                    if var not in variables:
+                        raise SspError(f"{where}: {descs[comp][0].name} has no variable {var!r}")
+                    values[comp][var] = _parse_value(variables[var].type, p.value, where)
+
+    bind(top.parameterBindings, None)
+    for el in top.elements:
+        bind(el.parameterBindings, el.name)
+
+    components = []
+    for el in top.elements:
+        fmu_path, desc = descs[el.name]
+        params = {k: v for k, v in values[el.name].items() if desc.variables[k].causality == "parameter"}
+        starts = {k: v for k, v in values[el.name].items() if desc.variables[k].causality != "parameter"}
+        components.append(Component(el.name, fmu_path, params, starts))
+    # fmpy 0.3.32's reader looks for ssd:LinearTransformation; the schema's is ssc:LinearTransformation
+    transforms = {}
+    for c in root.findall("ssd:System/ssd:Connections/ssd:Connection", _NS):
+        lt = c.find("ssc:LinearTransformation", _NS)
+        if lt is None:
+            lt = c.find("ssd:LinearTransformation", _NS)
+        if lt is not None:
+            key = (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+            transforms[key] = (float(lt.get("factor", 1.0)), float(lt.get("offset", 0.0)))
+    connections = []
+    for c in top.connections:
+        if c.startElement is None or c.endElement is None:
+            raise SspError(f"{path}: connection {c.startConnector!r} -> {c.endConnector!r} uses a system connector; "
+                           "only connections between components are supported")
+        lt = transforms.get((c.startElement, c.startConnector, c.endElement, c.endConnector))
+        gain = None if lt is None else lt[0]
+        offset = 0.0 if lt is None else lt[1]
+        connections.append(Connection.between(f"{c.startElement}.{c.startConnector}",
+                                              f"{c.endElement}.{c.endConnector}", gain=gain, offset=offset))
+
+    start, stop, step, algorithm, record, every, variant = 0.0, 1.0, None, None, None, 1, ssd.name
+    exp = root.find("ssd:DefaultExperiment", _NS)
+    if exp is not None:
+        start = float(exp.get("startTime", 0.0))
+        stop = float(exp.get("stopTime", 1.0))
+        ann = exp.find(f"ssd:Annotations/ssc:Annotation[@type='{_ANNOTATION_TYPE}']/{{{_NS_ROBOPID}}}Experiment", _NS)
+        if ann is not None:
+            step = float(ann.get("stepSize")) if ann.get("stepSize") else None
+            algorithm = ann.get("algorithm")
+            every = int(ann.get("recordEvery", 1))
+            record = tuple(ann.get("record", "").split()) or None
+            variant = ann.get("variant", variant)
+    if step_size_s is not None:
+        step = float(step_size_s)
+    if step is None:
+        raise SspError(f"{path}: no step size (no {_ANNOTATION_TYPE} annotation); pass step_size_s")
+    if scheme is None:
+        scheme = algorithm or CouplingScheme.JACOBI
+    return SspSystem(ssd.name, variant, System(components, connections),
+                     Experiment(start, stop, step, CouplingScheme(scheme)), record, every)
+
+
+# ----------------------------------------------------------------------------- fmpy semantics
+
+_patch_lock = threading.Lock()
+
+
+def simulate_fmpy_semantics(system, experiment, record=None):
+    """Run ``system`` with our master under the loop semantics of fmpy's ``simulate_ssp``.
+
+    fmpy 0.3 (``fmpy/ssp/simulation.py``): every connector value starts at 0.0; each FMU is
+    instantiated, ``setupExperiment``, parameters set, ``enterInitializationMode`` and
+    ``exitInitializationMode`` (no propagation of outputs to inputs at initialization); then at
+    each point ``t``: for every component in turn set its inputs from the connector values,
+    ``doStep(t, h)``, read its outputs; then copy outputs to the connected inputs.  So step 0
+    uses 0.0 for every connected input and step ``k >= 1`` the outputs after step ``k - 1``:
+    our Jacobi scheme from ``k = 1`` on.  This function is :func:`robopid.cosim.simulate`
+    with ``CouplingScheme.JACOBI``, the initialization propagation skipped and the connected
+    inputs set to 0.0 at ``k = 0`` (the master's own algorithm object; the class is swapped for
+    the call, under a lock).  Connection gains/offsets are applied (fmpy ignores them: compare
+    only systems without them).
+
+    Row alignment: fmpy's row labelled ``t_k`` holds the values *after* step ``k`` (outputs at
+    ``t_{k+1}``); our row ``k + 1`` holds the same outputs.
+
+    Parameters
+    ----------
+    system, experiment, record
+        As for :func:`robopid.cosim.simulate` (``experiment.scheme`` is ignored).
+
+    Returns
+    -------
+    Results
+    """
+    import dataclasses
+
+    from robopid.cosim import master
+    from robopid.cosim.algorithm import CouplingScheme, FixedStepAlgorithm
+
+    class _FmpyLoop(FixedStepAlgorithm):
+        def initialize_propagation(self) -> None:
+            return None
+
+        def update_jacobi(self, k: int) -> None:
+            if k == 0:
+                self.values[:] = 0.0
+                for unit in self._setters_all:
+                    self._set(unit, unit.sets_all, 0)
+                return
+            super().update_jacobi(k)
+
+    experiment = dataclasses.replace(experiment, scheme=CouplingScheme.JACOBI)
+    with _patch_lock:
+        saved = master.FixedStepAlgorithm
+        master.FixedStepAlgorithm = _FmpyLoop
+        try:
+            return master.simulate(system, experiment, record=record)
+        finally:
+            master.FixedStepAlgorithm = saved
+
+
+# ----------------------------------------------------------------------------- run
+
+
+def run_ssp(path, out_dir=None, progress: bool = True) -> Path:
+    """``robopid run OUT.ssp``: simulate an SSP archive with the master, write ``results.csv``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The archive.
+    out_dir : str or Path, optional
+        Output directory (default ``results/<SSD name>``).
+    progress : bool
+        tqdm progress bar on stderr.
+
+    Returns
+    -------
+    Path
+        The ``results.csv`` written (column ``variant`` = the bound variant's label).
+    """
+    from robopid.cosim import simulate, write_results_csv
+
+    ssp = read_ssp(path)
+    out = Path(out_dir) if out_dir else Path("results") / ssp.name
+    out.mkdir(parents=True, exist_ok=True)
+    bar = None
+    cb = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=1, desc=ssp.variant, unit="step", file=sys.stderr)
+
+        def cb(done, total):
+            bar.total = total
+            bar.n = done
+            bar.refresh()
+
+    try:
+        results = simulate(ssp.system, ssp.experiment, record=ssp.record, record_every=ssp.record_every,
+                           progress=cb)
+    finally:
+        if bar is not None:
+            bar.close()
+    return write_results_csv(out / "results.csv", {ssp.variant: results})

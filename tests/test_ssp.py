@@ -1,0 +1,258 @@
+"""SSP export/import (robopid.ssp): schema validity, fmpy's own SSP loop, round trip, errors.
+
+Every run that instantiates FMUs happens in a subprocess of its own (pythonfmu 0.7: one
+instantiation of a given FMU per process is safe), see ``_child``.  The references are
+independent of the code under test: fmpy's ``simulate_ssp`` (its own loop over the archive) and
+our master run on the *scenario file* (not the archive).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FIG6 = ROOT / "scenarios" / "paper_fig6.toml"
+FMUS = [ROOT / "fmus" / "NeuroArm3Plant.fmu", ROOT / "fmus" / "NeuroArm3Controller.fmu"]
+
+pytestmark = pytest.mark.skipif(not all(p.is_file() for p in FMUS),
+                                reason="fmus/NeuroArm3*.fmu not built (python build_fmus.py)")
+
+_CHILD = textwrap.dedent(
+    """
+    import os, sys
+    import numpy as np
+    case, src, out = sys.argv[1], sys.argv[2], sys.argv[3]
+    if case == "fmpy":                      # fmpy's own SSP loop, parameters from the SSD binding
+        from fmpy.ssp.ssd import read_ssd
+        from fmpy.ssp.simulation import simulate_ssp
+        ssd = read_ssd(src, validate=True)
+        pset = ssd.system.parameterBindings[0].parameterValues[0]
+        from robopid.ssp import read_ssp
+        exp = read_ssp(src).experiment
+        r = simulate_ssp(src, start_time=exp.start_s, stop_time=exp.stop_s, step_size=exp.step_size_s,
+                         parameter_set=pset)
+        np.save(out, r)
+    elif case in ("fmpy_semantics", "ssp_master"):   # our master on the archive
+        from robopid.cosim import simulate
+        from robopid.ssp import read_ssp, simulate_fmpy_semantics
+        s = read_ssp(src)
+        if case == "fmpy_semantics":
+            inputs = [c.destination for c in s.system.connections]
+            r = simulate_fmpy_semantics(s.system, s.experiment, record=list(s.record) + inputs)
+        else:
+            r = simulate(s.system, s.experiment, record=s.record)
+        np.save(out, r.to_structured())
+    elif case == "scenario_master":          # our master on the scenario file (variant argv[4])
+        from robopid.cosim import simulate
+        from robopid.scenario import build_system, load_scenario, resolve_scenario
+        resolved = resolve_scenario(load_scenario(src))
+        system, experiment = build_system(resolved, sys.argv[4])
+        r = simulate(system, experiment, record=list(resolved.record))
+        np.save(out, r.to_structured())
+    sys.stdout.flush()
+    os._exit(0)   # fmpy's own loop does not release pythonfmu's static state: skip exit handlers
+    """
+)
+
+
+def _child(case: str, src, out: Path, *extra: str) -> np.ndarray:
+    proc = subprocess.run([sys.executable, "-c", _CHILD, case, str(src), str(out), *extra],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, f"{case} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    return np.load(out)
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "robopid.cli", *args], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def fig6_ssp(tmp_path_factory) -> Path:
+    """paper_fig6 (lambda = 0.1 s, disturbance at 2 s), variant +10 %, exported by the CLI."""
+    out = tmp_path_factory.mktemp("ssp") / "fig6.ssp"
+    proc = _cli("export-ssp", str(FIG6), str(out), "--variant", "+10%")
+    assert proc.returncode == 0, proc.stderr
+    assert out.is_file()
+    return out
+
+
+def _jacobi_scenario(tmp_path: Path) -> Path:
+    """paper_fig6 with algorithm = "jacobi" (what fmpy's loop does from step 1 on)."""
+    text = FIG6.read_text().replace('algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
+    text = text.replace('"../fmus/', f'"{ROOT}/fmus/')
+    assert 'algorithm = "jacobi"' in text
+    path = tmp_path / "fig6_jacobi.toml"
+    path.write_text(text)
+    return path
+
+
+# ----------------------------------------------------------------------------- structure
+
+
+def test_archive_passes_fmpy_ssd_schema_validation_and_holds_the_fmus(fig6_ssp):
+    from fmpy.ssp.ssd import read_ssd, validate_tree
+    from lxml import etree
+
+    with zipfile.ZipFile(fig6_ssp) as z:
+        names = set(z.namelist())
+        root = etree.fromstring(z.read("SystemStructure.ssd"))
+    assert {"SystemStructure.ssd", "resources/plant.fmu", "resources/controller.fmu",
+            "resources/RobopidStimuli.fmu"} <= names
+    validate_tree(root, "SystemStructureDescription.xsd")  # raises on any schema error
+    ssd = read_ssd(str(fig6_ssp), validate=True)
+    comps = {c.name: c for c in ssd.system.elements}
+    assert set(comps) == {"plant", "controller", "stimuli"}
+    plant = {c.name: c.kind for c in comps["plant"].connectors}
+    assert plant["tau[1]"] == "input" and plant["q[2]"] == "output" and plant["mass_factor[1]"] == "parameter"
+    params = {p.name: float(p.value) for p in ssd.system.parameterBindings[0].parameterValues[0].parameters}
+    assert params["plant.mass_factor[2]"] == 1.1 and params["controller.lambda"] == 0.1
+    assert params["controller.q_ref[3]"] == 1.0  # constant stimulus -> start-value binding
+    assert "q_ref[3]" not in {c.name for c in comps["controller"].connectors}  # fmpy would overwrite it
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
+    units = {u.get("name"): dict(u.find("ssc:BaseUnit", ns).attrib) for u in root.findall("ssd:Units/ssc:Unit", ns)}
+    assert units["N.m"] == {"kg": "1", "m": "2", "s": "-2"} and units["rad/s"] == {"rad": "1", "s": "-1"}
+    exp = root.find("ssd:DefaultExperiment", ns)
+    assert float(exp.get("startTime")) == 0.0 and float(exp.get("stopTime")) == 5.0
+
+    # the schema check is live: a connector without its required kind is rejected
+    bad = etree.fromstring(etree.tostring(root))
+    bad.find(".//ssd:Connector", ns).attrib.pop("kind")
+    with pytest.raises(Exception, match="kind"):
+        validate_tree(bad, "SystemStructureDescription.xsd")
+
+
+def test_linear_transformation_round_trip(tmp_path):
+    from robopid.ssp import export_ssp, read_ssp
+
+    text = FIG6.read_text().replace('"../fmus/', f'"{ROOT}/fmus/')
+    text = text.replace("[scenario]\n", "[scenario]\nconnect_by_name = false\n", 1)
+    conns = "".join(
+        f'[[connections]]\nfrom = "plant.{v}[{i}]"\nto = "controller.{v}[{i}]"\n' + (
+            'gain = 2.0\noffset = -0.25\n' if (v, i) == ("q", 1) else "")
+        for v in ("q", "qd") for i in (1, 2, 3))
+    conns += '[[connections]]\nfrom = "controller.tau"\nto = "plant.tau"\n'
+    path = tmp_path / "gain.toml"
+    path.write_text(text.replace("[[stimuli]]", conns + "\n[[stimuli]]", 1))
+    out = export_ssp(path, tmp_path / "gain.ssp", variant="nominal")
+    ssp = read_ssp(out)
+    by_dest = {c.destination: c for c in ssp.system.connections}
+    assert by_dest["controller.q[1]"].gain == 2.0 and by_dest["controller.q[1]"].offset == -0.25
+    assert by_dest["controller.q[2]"].gain is None and by_dest["controller.q[2]"].offset == 0.0
+    assert by_dest["plant.tau_dist[1]"].source == "stimuli.plant_tau_dist_1"
+    assert ssp.experiment.step_size_s == 1e-3 and ssp.experiment.stop_s == 5.0
+    plant = next(c for c in ssp.system.components if c.name == "plant")
+    assert plant.parameters["mass_factor[1]"] == 1.0
+    with zipfile.ZipFile(out) as z:
+        ssd = z.read("SystemStructure.ssd").decode()
+    assert '<ssc:LinearTransformation factor="2.0" offset="-0.25"/>' in ssd
+
+
+# ----------------------------------------------------------------------------- against fmpy
+
+
+def test_fmpy_simulate_ssp_reproduces_our_master_with_its_loop_semantics(fig6_ssp, tmp_path):
+    """fmpy's loop (zero connectors at step 0, no init propagation, Jacobi after) == ours to 1e-9.
+
+    fmpy's row labelled t_k holds the values after step k, i.e. our row k + 1.
+    """
+    ref = _child("fmpy", fig6_ssp, tmp_path / "fmpy.npy")
+    ours = _child("fmpy_semantics", fig6_ssp, tmp_path / "ours.npy")
+    n = len(ours) - 1                      # our rows k = 0..N
+    assert len(ref) >= n                   # fmpy accumulates time: N or N + 1 rows
+    ref = ref[:n]
+    np.testing.assert_allclose(ref["time"], ours["time"][:n], rtol=0, atol=1e-9)
+    cols = [c for c in ref.dtype.names if c != "time" and c in ours.dtype.names and "." in c]
+    assert {"plant.q[1]", "plant.qd[3]", "controller.tau[2]", "plant.tau[1]"} <= set(cols)
+    worst = max(float(np.max(np.abs(ref[c] - ours[c][1:n + 1]))) for c in cols)
+    assert worst <= 1e-9
+    # the disturbance reached the plant through the stimulus FMU, at 2 s on the grid
+    dist = ref["plant.tau_dist[1]"]
+    k2 = int(round(2.0 / 1e-3))
+    assert dist[k2 - 2] == 0.0 and dist[k2 - 1] == 1.0 and np.all(dist[k2 - 1:] == 1.0)
+    # and the run is the closed loop, not a trivial one: joint 1 moved towards its set point
+    assert 0.5 < ours["plant.q[1]"][1900] < 1.2
+
+
+def test_ssp_reimport_matches_the_scenario_run(fig6_ssp, tmp_path):
+    """The archive run by our master (Gauss-Seidel, from its annotation) == the TOML scenario run."""
+    ref = _child("scenario_master", FIG6, tmp_path / "toml.npy", "+10%")
+    ours = _child("ssp_master", fig6_ssp, tmp_path / "ssp.npy")
+    assert len(ref) == len(ours)
+    cols = [c for c in ref.dtype.names if c != "time"]
+    assert cols == [c for c in ours.dtype.names if c != "time"]
+    for c in cols:
+        np.testing.assert_allclose(ours[c], ref[c], rtol=0, atol=1e-12, err_msg=c)
+
+
+def test_jacobi_scenario_differs_from_fmpy_only_by_the_start(tmp_path):
+    """Our plain Jacobi (outputs after initialization at step 0) vs fmpy: not equal at the start.
+
+    Documents why the comparison above needs simulate_fmpy_semantics: the controller's first
+    torque sees q(0) = q0 with our master and q = 0.0 with fmpy.
+    """
+    from robopid.ssp import export_ssp
+
+    out = export_ssp(_jacobi_scenario(tmp_path), tmp_path / "j.ssp", variant="nominal")
+    ours = _child("ssp_master", out, tmp_path / "ours.npy")
+    ref = _child("fmpy", out, tmp_path / "fmpy.npy")
+    n = len(ours) - 1
+    diff = np.abs(ref["controller.tau[2]"][:n] - ours["controller.tau[2]"][1:n + 1])
+    assert diff.max() > 1e-6
+
+
+# ----------------------------------------------------------------------------- CLI and errors
+
+
+def test_cli_run_ssp_writes_results(fig6_ssp, tmp_path):
+    from robopid.cosim import read_results_csv
+
+    proc = _cli("run", str(fig6_ssp), "--out", str(tmp_path / "out"), "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    csv = tmp_path / "out" / "results.csv"
+    assert csv.is_file()
+    runs = read_results_csv(csv)
+    assert list(runs) == ["+10%"]
+    res = runs["+10%"]
+    assert abs(res.time[-1] - 5.0) < 1e-12 and "plant.q[1]" in res.names
+
+
+def test_noise_stimulus_and_unknown_variant_are_refused(tmp_path):
+    from robopid.ssp import SspError, export_ssp
+
+    with pytest.raises(SspError, match=r"no variant 'nope'.*'nominal'"):
+        export_ssp(FIG6, tmp_path / "x.ssp", variant="nope")
+    text = FIG6.read_text().replace('"../fmus/', f'"{ROOT}/fmus/') + textwrap.dedent(
+        """
+        [[stimuli]]
+        target = "controller.q[1]"
+        kind = "noise"
+        std = 1e-3
+        """)
+    path = tmp_path / "noise.toml"
+    path.write_text(text)
+    with pytest.raises(SspError, match=r"noise stimulus on 'controller.q\[1\]'"):
+        export_ssp(path, tmp_path / "x.ssp")
+    with pytest.raises(SspError, match="must end in '.ssp'"):
+        export_ssp(FIG6, tmp_path / "x.zip")
+    proc = _cli("export-ssp", str(FIG6), str(tmp_path / "y.ssp"), "--variant", "nope")
+    assert proc.returncode == 2 and "no variant 'nope'" in proc.stderr
+
+
+def test_read_ssp_errors_name_the_file(tmp_path):
+    from robopid.ssp import SspError, read_ssp
+
+    with pytest.raises(SspError, match="does not exist"):
+        read_ssp(tmp_path / "missing.ssp")
+    bad = tmp_path / "bad.ssp"
+    bad.write_text("not a zip")
+    with pytest.raises(SspError, match=r"bad\.ssp: not an SSP archive"):
+        read_ssp(bad)

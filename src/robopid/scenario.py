@@ -180,11 +180,13 @@ class RecordSpec:
 
 @dataclass(frozen=True)
 class VariantSpec:
-    """``[[variants]]``: a label and overrides ``component.variable -> value`` (arrays expanded)."""
+    """``[[variants]]``: a label, overrides ``component.variable -> value`` (arrays expanded) and
+    ``fmus``: component -> FMU file replacing the component's ``fmu`` in this variant."""
 
     label: str
     overrides: Mapping[str, Value] = field(default_factory=lambda: _frozen({}))
     description: str = ""
+    fmus: Mapping[str, Path] = field(default_factory=lambda: _frozen({}))
 
 
 @dataclass(frozen=True)
@@ -243,7 +245,7 @@ KEYS: dict[str, tuple[str, ...]] = {
     "stimuli": ("target", "kind"),
     "experiment": ("start", "stop", "step", "algorithm"),
     "record": ("variables", "every"),
-    "variants": ("label", "description"),
+    "variants": ("label", "description", "fmu"),
     "sweep": ("parameter", "values", "labels"),
     "metrics": ("joints", "reference", "disturbance_time", "signal", "torque", "tolerance"),
     "figures": ("responses", "torques", "dpi", "title"),
@@ -577,7 +579,7 @@ def _parse_record(doc, ck: _Checker, comps) -> RecordSpec:
     return RecordSpec(tuple(v), every)
 
 
-def _overrides(t: Mapping, path: str, ck: _Checker, comps, skip=("label", "description")) -> dict[str, Value]:
+def _overrides(t: Mapping, path: str, ck: _Checker, comps, skip=("label", "description", "fmu")) -> dict[str, Value]:
     out: dict[str, Value] = {}
     for k, v in t.items():
         if k in skip:
@@ -603,7 +605,21 @@ def _overrides(t: Mapping, path: str, ck: _Checker, comps, skip=("label", "descr
     return out
 
 
-def _parse_variants(doc, ck: _Checker, comps) -> list[VariantSpec]:
+def _variant_fmus(t: Mapping, path: str, ck: _Checker, comps, base: Path) -> dict[str, Path]:
+    """A variant's ``fmu = { component = "file.fmu" }`` table: component -> resolved path."""
+    table = ck.get(t, "fmu", path, "table", default={}) or {}
+    out = {}
+    for name, file in table.items():
+        if name not in comps:
+            ck.add(f"{path}.fmu.{name}", f"unknown component {name!r}{_suggest(name, comps)}")
+        elif not isinstance(file, str) or not file:
+            ck.add(f"{path}.fmu.{name}", f"expected an FMU file name (string), got {_type_name(file)} {file!r}")
+        else:
+            out[name] = (base / file).resolve()
+    return out
+
+
+def _parse_variants(doc, ck: _Checker, comps, base: Path | None = None) -> list[VariantSpec]:
     out = []
     if "variants" in doc and "sweep" in doc:
         ck.add("sweep", "use either [[variants]] or [sweep], not both")
@@ -611,8 +627,9 @@ def _parse_variants(doc, ck: _Checker, comps) -> list[VariantSpec]:
         label = ck.get(t, "label", path, "string", required=True)
         desc = ck.get(t, "description", path, "string", default="")
         ov = _overrides(t, path, ck, comps)
+        fmus = _variant_fmus(t, path, ck, comps, base if base is not None else Path.cwd())
         if label is not None:
-            out.append(VariantSpec(label, _frozen(ov), desc or ""))
+            out.append(VariantSpec(label, _frozen(ov), desc or "", _frozen(fmus)))
     if "sweep" in doc:
         t = ck.get(doc, "sweep", "", "table", default={}) or {}
         ck.unknown_keys(t, KEYS["sweep"], "sweep")
@@ -746,7 +763,7 @@ def parse_scenario(text: str, path="<string>", check_fmus: bool = True) -> Scena
     stimuli = _parse_stimuli(doc, ck, comps)
     experiment = _parse_experiment(doc, ck)
     record = _parse_record(doc, ck, comps)
-    variants = _parse_variants(doc, ck, comps)
+    variants = _parse_variants(doc, ck, comps, base)
     metrics = _parse_metrics(doc, ck, stimuli)
     figures = _parse_figures(doc, ck)
     if metrics.disturbance_time is not None and not experiment.start < metrics.disturbance_time < experiment.stop:
@@ -1017,6 +1034,7 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
         comp, var = prefix.split(".", 1) if "." in prefix else ("", prefix)
         if comp in known and not _indices(var, known[comp]):
             ck.add(f"metrics.{what}", f"{comp} has no variables {var}[i] in {comps[comp].fmu.name}")
+    _check_variant_fmus(scenario, known, connections, stimuli, record, per_variant, ck)
     return ResolvedScenario(
         scenario=scenario,
         variables=_frozen({n: _frozen(d) for n, d in known.items()}),
@@ -1027,12 +1045,48 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
     )
 
 
+def _check_variant_fmus(scenario: Scenario, known, connections, stimuli, record, per_variant, ck: _Checker) -> None:
+    """A variant's replacement FMU (``fmu = {component = ...}``) must have every variable of its
+    component that the scenario uses (connections, stimuli, record, values), same causality."""
+    for k, v in enumerate(scenario.variants, start=1):
+        for name, file in v.fmus.items():
+            if name not in known or not file.is_file():
+                continue  # missing files: reported by resolve_scenario
+            spec = scenario.components[name]
+            replacement = _read_description(ComponentSpec(name, file, spec.parameters, spec.start,
+                                                          spec.step_multiple), ck)
+            used = {ref.split(".", 1)[1] for c in connections for ref in (c.source, c.target)
+                    if ref.split(".", 1)[0] == name}
+            used |= {s.target.split(".", 1)[1] for s in stimuli if s.target.split(".", 1)[0] == name}
+            used |= {ref.split(".", 1)[1] for ref in record if ref.split(".", 1)[0] == name}
+            used |= set(per_variant[v.label][name])
+            for var in sorted(used):
+                mine, theirs = known[name].get(var), replacement.get(var)
+                if theirs is None:
+                    ck.add(f"variants[{k}].fmu.{name}", f"{file.name} has no variable {var!r}, which the "
+                           f"scenario uses (from {spec.fmu.name})")
+                elif mine is not None and mine.causality != theirs.causality:
+                    ck.add(f"variants[{k}].fmu.{name}", f"{file.name}: {var} has causality {theirs.causality}, "
+                           f"{spec.fmu.name} has {mine.causality}")
+
+
+def variant_fmu(scenario: Scenario, label: str, component: str) -> Path:
+    """The FMU file of ``component`` in the variant ``label`` (its ``fmu`` override, else the component's)."""
+    for v in scenario.variants:
+        if v.label == label and component in v.fmus:
+            return v.fmus[component]
+    return scenario.components[component].fmu
+
+
 def resolve_scenario(scenario: Scenario, require_binaries: bool = False) -> ResolvedScenario:
     """Expand and check every name of ``scenario`` against its FMUs, which must all exist.
 
     Every FMU goes through the master's file checks (`robopid.cosim.fmu.check_fmu`: ZIP
     archive, safe member names, FMI 2.0, Co-Simulation); with ``require_binaries`` (what
     `run_scenario` asks) also a binary for this platform, so that nothing runs when one is missing.
+    A variant's replacement FMU (``fmu.<component> = "file.fmu"``) is checked when present: it
+    must have every variable of the component the scenario uses, with the same causality; with
+    ``require_binaries`` it must exist.
 
     Raises
     ------
@@ -1046,6 +1100,14 @@ def resolve_scenario(scenario: Scenario, require_binaries: bool = False) -> Reso
             ck.add(f"components.{name}.fmu", f"FMU file not found: {c.fmu} (build it with `python build_fmus.py`)")
         else:
             descriptions[name] = _read_description(c, ck, require_binaries)
+    for k, v in enumerate(scenario.variants, start=1):  # variant FMUs: checked when present, required to run
+        for name, file in v.fmus.items():
+            if not file.is_file():
+                if require_binaries:
+                        ck.add(f"variants[{k}].fmu.{name}",
+                           f"FMU file not found: {file} (build it with `python build_fmus.py`)")
+            else:
+                _read_description(ComponentSpec(name, file), ck, require_binaries)
     if ck.problems:
         raise ScenarioError(ck.problems)
     resolved = _resolve(scenario, descriptions, ck)
@@ -1152,7 +1214,7 @@ def variant_job(resolved: ResolvedScenario, label: str) -> dict:
         variables = resolved.variables[name]
         components.append({
             "name": name,
-            "fmu": str(comp.fmu),
+            "fmu": str(variant_fmu(sc, label, name)),
             "parameters": {k: v for k, v in values.items() if variables[k].causality == "parameter"},
             "start": {k: v for k, v in values.items() if variables[k].causality != "parameter"},
             "step_multiple": comp.step_multiple,

@@ -353,11 +353,14 @@ def test_failing_variants_do_not_lose_the_others(toy, tmp_path):
     summary = (out / "summary.md").read_text()
     assert summary.count("**FAILED**") == 2 and "## Failures" in summary
     assert "- `midrun`: CosimError at t = 0.5 s" in summary and "- `crash`: ProcessDied" in summary
+    # one line per failure, the FMU's own message on it (pythonfmu's traceback text flattened)
+    line = next(ln for ln in summary.splitlines() if ln.startswith("- `midrun`: CosimError"))
+    assert "RuntimeError('injected fault at t = 0.5')" in line
     # what was kept of the FMU error mid-run: its rows before the failure, in partial.csv only
     assert variants_in(out / "partial.csv") == ["midrun"]
     times = [float(line.split(",")[1]) for line in rows_of(out / "partial.csv", "midrun")]
     np.testing.assert_allclose(times, 0.01 * np.arange(len(times)), atol=1e-12)
-    assert 0.49 <= times[-1] <= 0.5
+    assert times[-1] == 0.5 and len(times) == 51  # recorded up to the start of the failing step
     assert "partial.csv" in summary
     # the completed variants are exactly what a clean run of them alone gives
     clean = write(tmp_path, toy, [("a", {"plant.mass_factor": [1.0]}), ("c", {"plant.mass_factor": [2.0]})],

@@ -89,7 +89,8 @@ class CosimError(RobopidError):
         label = {2: "discard", 3: "error", 4: "fatal"}.get(status, f"status {status}")
         message = f"component '{component}': {function} returned {label} at t = {time_s:.16g} s"
         if self.log_messages:
-            message += "; FMU log: " + " | ".join(self.log_messages[-5:])
+            # one line: an FMU's message may hold newlines (pythonfmu: a Python traceback)
+            message += "; FMU log: " + " | ".join(" ".join(m.split()) for m in self.log_messages[-5:])
         super().__init__(message)
 
     def __reduce__(self):  # picklable with its partial results (variants may run in child processes)

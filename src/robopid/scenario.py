@@ -1458,7 +1458,8 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
             status = "not run (interrupted)"
         else:
             status = f"**FAILED**: {failures.get(v.label, 'not run')}"
-        ov = ", ".join(f"{k} = {val!r}" for k, val in v.overrides.items()) or "no overrides"
+        ov = ", ".join([f"{k} FMU = {f.name}" for k, f in v.fmus.items()]
+                       + [f"{k} = {val!r}" for k, val in v.overrides.items()]) or "no overrides"
         lines.append(f"- `{v.label}`: {ov} — {status}")
     tuning = _tuning_lines(resolved)
     if tuning:

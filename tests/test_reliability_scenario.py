@@ -512,3 +512,16 @@ def test_seeded_noise_run_twice_is_byte_identical(toy, tmp_path):
     run_scenario(quiet, tmp_path / "quiet", progress=False)
     assert len({one, (tmp_path / "other" / "results.csv").read_bytes(),
                 (tmp_path / "quiet" / "results.csv").read_bytes()}) == 3
+
+
+def test_resume_never_takes_results_of_another_scenario_version(toy, tmp_path):
+    """A run whose variants all fail leaves the older results.csv *and its stamp*: --resume then refuses."""
+    first = write(tmp_path, toy, [("a", {})], stop=0.1)
+    assert run_scenario(first, tmp_path / "out", progress=False).exit_code == 0
+    before = (tmp_path / "out" / "results.csv").read_bytes()
+    first.write_text(first.read_text() + '"plant.fail_at_s" = 0.0\n')  # same file, new content: a fails now
+    failed = run_scenario(first, tmp_path / "out", progress=False)
+    assert failed.exit_code == 1 and failed.completed == ()
+    assert (tmp_path / "out" / "results.csv").read_bytes() == before  # untouched, still the old version's
+    with pytest.raises(ScenarioError, match="cannot resume"):
+        run_scenario(first, tmp_path / "out", progress=False, resume=True)

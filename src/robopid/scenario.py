@@ -1549,7 +1549,8 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
                                          "comes from another version of this scenario (or none); run without "
                                          "--resume")])
         done = read_results_csv(results_path)
-    _write_text_atomic(stamp_path, digest + "\n")
+    # the stamp names the scenario that results.csv comes from: written right after results.csv
+    # (a run whose variants all fail leaves an older results.csv and its own stamp alone)
     labels = [v.label for v in scenario.variants]
     failures: dict[str, str] = {}
     runs: dict = {lab: done[lab] for lab in labels if lab in done}
@@ -1611,6 +1612,7 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
             ordered = [(lab, runs[lab]) for lab in labels if lab in runs]
             if ordered and label in runs:
                 write_results_csv(results_path, ordered)
+                _write_text_atomic(stamp_path, digest + "\n")
     finally:
         if bar is not None:
             bar.close()

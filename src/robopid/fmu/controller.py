@@ -20,6 +20,12 @@ per-variable path (the registered getter/setter closures index the same arrays).
 checked for finiteness inside the kernels, once per call; a bad one is named (``q[2] (joint 2)
 is nan``) in the error.
 
+Failures (docs/reliability.md): invalid parameters (lambda <= 0, non-positive or non-finite
+nominal mass factors, negative torque limits, negative sample time, unknown mode) are refused
+when initialization ends, all named with their values; an input that is not finite or beyond
+``POSITION_BOUND`` (= ``VELOCITY_BOUND``) is refused at fmi2SetReal and the next doStep returns
+fmi2Discard until it is replaced.
+
 Bumpless start: when initialization ends, the filter and integral states are set from the
 inputs present then (the measured state and the set point), so the loop is at rest at the
 initial position.
@@ -30,7 +36,7 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import TableSlave
+from .slave_base import (POSITION_BOUND, FmuParameterError, TableSlave, fatal_error, fmi_call)
 from .variables import MODES, controller_variables
 
 #: Position of each input group in the input array, in units of n.
@@ -41,6 +47,7 @@ class ControllerSlave(TableSlave):
     """The controller FMU (see docs/fmus.md for its variables)."""
 
     kind = "controller"
+    input_bound = POSITION_BOUND  # = VELOCITY_BOUND: q, q_ref in rad (m), qd in rad/s (m/s)
     description = ("robopid controller: computed torque with the nominal model (eq 10) and the "
                    "lambda-tuned PID outer loop (eqs 13, 25)")
 
@@ -113,12 +120,23 @@ class ControllerSlave(TableSlave):
         return getter, setter
 
     def set_real(self, vrs, values):
-        """fmi2SetReal: inputs go straight into the input array; any other variable through its setter."""
+        """fmi2SetReal: inputs go straight into the input array; any other variable through its setter.
+
+        A value that is not finite or exceeds ``input_bound`` is refused (see refuse_input).
+        """
         slot = self._input_slot
         x = self._x
+        bound = POSITION_BOUND
         try:
             for vr, value in zip(vrs, values):
-                x[slot[vr]] = value
+                k = slot[vr]
+                if -bound <= value <= bound:
+                    x[k] = value
+                else:
+                    self.refuse_input(vr, value)
+                    continue
+                if self._refused:
+                    self._refused.pop(vr, None)
         except KeyError:  # not only inputs: the generic way (setters, type checks) for all of them
             super().set_real(vrs, values)
         self._stale = True
@@ -131,7 +149,10 @@ class ControllerSlave(TableSlave):
         except KeyError:
             return super().get_real(vrs)
         if self._stale:
-            self._refresh()
+            try:
+                self._refresh()
+            except Exception as exc:
+                raise fatal_error(self, "fmi2GetReal", exc) from None
         y = self._y
         return [y[k] for k in ks]
 
@@ -162,16 +183,37 @@ class ControllerSlave(TableSlave):
         n, x = self._n, self._x
         return x[:n], x[n:2 * n], x[2 * n:]
 
+    def parameter_problems(self) -> list:
+        """Every parameter value the controller cannot run with, as 'name = value; expected ...'."""
+        problems = []
+        lam = self.value("lambda")
+        if not (lam > 0 and math.isfinite(lam)):
+            problems.append(f"parameter lambda = {lam!r} s; expected a finite value > 0")
+        mode = self.value("mode")
+        if mode not in MODES:
+            problems.append(f"parameter mode = {mode!r}; expected one of "
+                            + ", ".join(f"{k} ({v})" for k, v in MODES.items()))
+        ts = self.value("sample_time")
+        if not (ts >= 0 and math.isfinite(ts)):
+            problems.append(f"parameter sample_time = {ts!r} s; expected finite and >= 0 (0 = every step)")
+        for i, value in enumerate(self.values["nominal_mass_factor"]):
+            if not (value > 0 and math.isfinite(value)):
+                problems.append(f"parameter nominal_mass_factor[{i + 1}] = {value!r}; expected finite and > 0")
+        for i, value in enumerate(self.values["tau_max"]):
+            if not value >= 0:  # +inf = no limit, like 0
+                problems.append(f"parameter tau_max[{i + 1}] = {value!r} N.m; expected >= 0 (0 = no limit)")
+        return problems
+
     def _make_law(self):
         """The control law for the current parameters (rebuilt only when they change)."""
         np = self._np
         key = (self.value("lambda"), tuple(self.values["nominal_mass_factor"]),
                tuple(self.values["tau_max"]), self.value("sample_time"), self.value("mode"))
         if key != self._law_key:
+            problems = self.parameter_problems()
+            if problems:
+                raise FmuParameterError(f"{len(problems)} invalid parameter value(s): " + "; ".join(problems))
             mode = key[4]
-            if mode not in MODES:
-                raise ValueError(f"parameter mode = {mode!r}; expected one of "
-                                 + ", ".join(f"{k} ({v})" for k, v in MODES.items()))
             tau_max = np.array(key[2], dtype=float)
             tau_max = np.where(tau_max == 0.0, np.inf, tau_max)
             self._law = self._law_class(
@@ -199,19 +241,29 @@ class ControllerSlave(TableSlave):
         self._stale = True
 
     # -- FMI hooks ----------------------------------------------------------------------------
+    @fmi_call("fmi2SetupExperiment")
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.time = float(start_time)
 
+    @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
         self._make_law().reset(*self._inputs())
         self.initialized = True
         self._stale = True
 
     def do_step(self, current_time, step_size):
-        if not self.initialized:
-            self.log_error(f"doStep at t = {current_time:.16g} s before the end of initialization")
+        """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
+        if self._refused or not self.initialized or not (0.0 <= step_size < math.inf):
+            self.log_error(self.step_refusal(current_time, step_size) or
+                           f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; expected a finite h >= 0")
             return False
-        status = self._k_advance(self._P, self._C, self._S, self._x, step_size, self._out)
+        try:
+            status = self._k_advance(self._P, self._C, self._S, self._x, step_size, self._out)
+        except Exception as exc:  # never leave through pythonfmu (fmi2Fatal): discard the step
+            self._stale = True
+            self.log_error(f"doStep from t = {current_time!r} s over h = {step_size!r} s failed "
+                           f"({type(exc).__name__}: {exc})")
+            return False
         self._stale = True
         if status:
             exc = self._kernels.status_error(status, self._x, self._out, step_size)

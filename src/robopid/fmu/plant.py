@@ -8,6 +8,12 @@ Timing: ``q``, ``qd``, ``ee`` are the state at the current communication point (
 feedthrough); ``qdd`` is the acceleration at that state *and the current inputs* (direct
 feedthrough from ``tau`` and ``tau_dist``). Before initialization ends the state is
 (``q0``, ``qd0``). Variable communication step sizes are accepted.
+
+Failures (docs/reliability.md): invalid parameters are refused when initialization ends (all
+of them named with their values); an input that is not finite or exceeds ``TORQUE_BOUND`` is
+refused at fmi2SetReal; a step whose result is not finite or leaves the sane range
+(``|q| <= POSITION_BOUND``, ``|qd| <= VELOCITY_BOUND``) returns fmi2Discard with the state as
+before the step, so the host can retry with a smaller step or other inputs.
 """
 
 from __future__ import annotations
@@ -15,7 +21,9 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import OPTIONAL_REQUIREMENTS, TableSlave, missing_requirements
+from .slave_base import (OPTIONAL_REQUIREMENTS, POSITION_BOUND, TORQUE_BOUND, VELOCITY_BOUND,
+                         FmuCallError, FmuParameterError, TableSlave, fatal_error, fmi_call,
+                         missing_requirements)
 from .variables import INTEGRATORS, plant_variables
 
 
@@ -33,6 +41,7 @@ class PlantSlave(TableSlave):
     """
 
     kind = "plant"
+    input_bound = TORQUE_BOUND
     description = "robopid plant: Rodrigues-approach rigid-body dynamics of a robot manipulator"
 
     def __init__(self, **kwargs):
@@ -65,6 +74,7 @@ class PlantSlave(TableSlave):
         self._coulomb = np.zeros(n)
         self._integrator_code = 1
         self._max_substep = 1e-3
+        self._committed = self._x.tolist()  # starts with [q, qd] of self._x (restored after a failed step)
         vr_of = {v.name: vr for vr, v in self.vars.items()}
         self._input_slot = {}
         self._output_slot = {}
@@ -96,12 +106,23 @@ class PlantSlave(TableSlave):
 
     # -- fast path for the per-step calls ------------------------------------------------------
     def set_real(self, vrs, values):
-        """fmi2SetReal: tau/tau_dist straight into the input array; anything else by its setter."""
+        """fmi2SetReal: tau/tau_dist straight into the input array; anything else by its setter.
+
+        A value that is not finite or exceeds ``input_bound`` is refused (see refuse_input).
+        """
         slot = self._input_slot
         inputs = self._inputs
+        bound = TORQUE_BOUND
         try:
             for vr, value in zip(vrs, values):
-                inputs[slot[vr]] = value
+                k = slot[vr]
+                if -bound <= value <= bound:
+                    inputs[k] = value
+                else:
+                    self.refuse_input(vr, value)
+                    continue
+                if self._refused:
+                    self._refused.pop(vr, None)
         except KeyError:
             super().set_real(vrs, values)
         self._stale = True
@@ -114,7 +135,10 @@ class PlantSlave(TableSlave):
         except KeyError:
             return super().get_real(vrs)
         if self._stale:
-            self._refresh()
+            try:
+                self._refresh()
+            except Exception as exc:
+                raise fatal_error(self, "fmi2GetReal", exc) from None
         out = self._out_list
         return [out[k] for k in ks]
 
@@ -144,8 +168,16 @@ class PlantSlave(TableSlave):
         else:
             viscous = np.array(self.values["viscous_friction"], dtype=float)
             coulomb = np.array(self.values["coulomb_friction"], dtype=float)
-        self._kernels.plant_outputs(self._true_robot().packed, self._state_array(), self._inputs,
-                                    viscous, coulomb, self._integrators.COULOMB_VELOCITY, self._out)
+        state = self._state_array()
+        ok = self._kernels.plant_outputs(self._true_robot().packed, state, self._inputs,
+                                         viscous, coulomb, self._integrators.COULOMB_VELOCITY, self._out)
+        if not (ok and np.all(np.isfinite(self._out))):
+            n = self._n
+            raise FmuCallError(f"outputs at t = {self.time!r} s are not finite (q, qd, qdd, ee = "
+                               f"{self._out.tolist()}) at q = {state[:n].tolist()}, qd = "
+                               f"{state[n:].tolist()}, tau + tau_dist = "
+                               f"{(self._inputs[:n] + self._inputs[n:]).tolist()}; check the "
+                               f"parameters (mass_factor, q0, qd0, gravity) and tau")
         self._out_list = self._out.tolist()
         self._stale = False
 
@@ -162,51 +194,88 @@ class PlantSlave(TableSlave):
         self._stale = True
 
     # -- FMI hooks -----------------------------------------------------------------------------
+    @fmi_call("fmi2SetupExperiment")
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.time = float(start_time)
+
+    def parameter_problems(self) -> list:
+        """Every parameter value the plant cannot run with, as 'name = value; expected ...'."""
+        problems = []
+        code = self.value("integrator")
+        if code not in INTEGRATORS:
+            problems.append(f"parameter integrator = {code!r}; expected one of "
+                            + ", ".join(f"{k} ({v})" for k, v in INTEGRATORS.items()))
+        elif code == 2:
+            missing = missing_requirements(OPTIONAL_REQUIREMENTS)
+            if missing:
+                problems.append("parameter integrator = 2 (adaptive) needs scipy: " + "; ".join(missing))
+        for name in ("max_substep", "tolerance"):
+            value = self.value(name)
+            if not (value > 0 and math.isfinite(value)):
+                problems.append(f"parameter {name} = {value!r}; expected a finite value > 0")
+        checks = (("mass_factor", "finite and > 0", lambda v: v > 0 and math.isfinite(v)),
+                  ("viscous_friction", "finite and >= 0", lambda v: v >= 0 and math.isfinite(v)),
+                  ("coulomb_friction", "finite and >= 0", lambda v: v >= 0 and math.isfinite(v)),
+                  ("q0", f"finite with |q0| <= {POSITION_BOUND:g}", lambda v: abs(v) <= POSITION_BOUND),
+                  ("qd0", f"finite with |qd0| <= {VELOCITY_BOUND:g}", lambda v: abs(v) <= VELOCITY_BOUND),
+                  ("gravity", "finite", math.isfinite))
+        for group, expected, ok in checks:
+            for i, value in enumerate(self.values[group]):
+                if not ok(value):
+                    problems.append(f"parameter {group}[{i + 1}] = {value!r}; expected {expected}")
+        return problems
 
     def _prepare(self):
         """Check the parameters and derive what doStep needs from them."""
         np = self._np
+        problems = self.parameter_problems()
+        if problems:
+            raise FmuParameterError(f"{len(problems)} invalid parameter value(s): " + "; ".join(problems))
         code = self.value("integrator")
-        if code not in INTEGRATORS:
-            raise ValueError(f"parameter integrator = {code!r}; expected one of "
-                             + ", ".join(f"{k} ({v})" for k, v in INTEGRATORS.items()))
-        if code == 2:
-            problems = missing_requirements(OPTIONAL_REQUIREMENTS)
-            if problems:
-                raise RuntimeError("integrator = 2 (adaptive) needs scipy: " + "; ".join(problems))
-        for name in ("max_substep", "tolerance"):
-            value = self.value(name)
-            if not (value > 0 and math.isfinite(value)):
-                raise ValueError(f"parameter {name} = {value!r}; expected a finite value > 0")
-        for group in ("viscous_friction", "coulomb_friction"):
-            for i, value in enumerate(self.values[group]):
-                if not (value >= 0 and math.isfinite(value)):
-                    raise ValueError(f"parameter {group}[{i + 1}] = {value!r}; expected finite and >= 0")
         self._viscous = np.array(self.values["viscous_friction"], dtype=float)
         self._coulomb = np.array(self.values["coulomb_friction"], dtype=float)
         self._integrator_code = code
         self._max_substep = float(self.value("max_substep"))
         self._true_robot()
 
+    @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
         np = self._np
         self._prepare()
         n = self._n
         self._x[:n] = np.asarray(self.values["q0"], dtype=float)
         self._x[n:] = np.asarray(self.values["qd0"], dtype=float)
+        self._committed = self._x.tolist()
         self.initialized = True
         self._stale = True
 
     def do_step(self, current_time, step_size):
+        """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
+        if self._refused or not self.initialized or not (0.0 <= step_size < math.inf):
+            self.log_error(self.step_refusal(current_time, step_size) or
+                           f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; expected a finite h >= 0")
+            return False
+        try:
+            return self._step(current_time, step_size)
+        except Exception as exc:  # never leave through pythonfmu (fmi2Fatal): discard the step
+            self._x[:] = self._committed[:2 * self._n]
+            self._stale = True
+            self.log_error(f"doStep from t = {current_time!r} s over h = {step_size!r} s failed "
+                           f"({type(exc).__name__}: {exc}); state unchanged")
+            return False
+
+    def _step(self, current_time, step_size):
         n = self._n
         if self._integrator_code == 1:
             ok = self._kernels.plant_step(
                 self._robot.packed, self._x, self._inputs, self._viscous, self._coulomb,
                 self._integrators.COULOMB_VELOCITY, step_size, self._max_substep, self._out)
             if ok:
-                self._out_list = self._out.tolist()
+                out = self._out.tolist()
+                state = out[:2 * n]
+                if max(state) > POSITION_BOUND or min(state) < -POSITION_BOUND:  # = VELOCITY_BOUND
+                    return self._out_of_range(current_time, step_size, state)
+                self._out_list = self._committed = out
                 self._stale = False
         else:
             np = self._np
@@ -221,16 +290,37 @@ class PlantSlave(TableSlave):
                 return False
             ok = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
             if ok:
+                state = list(q) + list(qd)
+                if max(state) > POSITION_BOUND or min(state) < -POSITION_BOUND:
+                    return self._out_of_range(current_time, step_size, state)
                 self._x[:n], self._x[n:] = q, qd
+                self._committed = self._x.tolist()
                 self._stale = True
         if not ok:
-            self.log_error(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s: "
+            self._stale = True
+            self.log_error(f"doStep from t = {current_time!r} s over h = {step_size!r} s: "
                            f"the state became non-finite (q = {self._x[:n].tolist()}, "
                            f"qd = {self._x[n:].tolist()} before the step, tau + tau_dist = "
-                           f"{(self._inputs[:n] + self._inputs[n:]).tolist()}); check tau and the parameters")
+                           f"{(self._inputs[:n] + self._inputs[n:]).tolist()}); state unchanged, "
+                           f"retry with a smaller step or max_substep, or check tau and the parameters")
             return False
         self.time = current_time + step_size
         return True
+
+    def _out_of_range(self, current_time, step_size, state):
+        """Discard a step whose state left the sane range: restore the state, name the variable."""
+        n = self._n
+        self._x[:] = self._committed[:2 * n]
+        self._stale = True
+        k = max(range(2 * n), key=lambda j: abs(state[j]))
+        name = f"q[{k + 1}]" if k < n else f"qd[{k - n + 1}]"
+        bound = POSITION_BOUND if k < n else VELOCITY_BOUND
+        self.log_error(f"doStep from t = {current_time!r} s over h = {step_size!r} s: {name} would "
+                       f"become {state[k]!r}, beyond the sane bound {bound:g} (numerical blow-up: "
+                       f"step too large for the integrator, or absurd tau + tau_dist = "
+                       f"{(self._inputs[:n] + self._inputs[n:]).tolist()}); state unchanged, "
+                       f"retry with a smaller step or max_substep")
+        return False
 
     # -- FMU state -----------------------------------------------------------------------------
     def internal_state(self):
@@ -241,6 +331,7 @@ class PlantSlave(TableSlave):
         n = self._n
         self._x[:n] = state["q"]
         self._x[n:] = state["qd"]
+        self._committed = self._x.tolist()
         self._stale = True
         if self.initialized:
             self._prepare()

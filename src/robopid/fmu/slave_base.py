@@ -7,7 +7,20 @@
 * reads the robot description (a serialized ChainModel, JSON) from the FMU's resources;
 * registers its variables from a :mod:`robopid.fmu.variables` table, storing each group in a
   per-instance array (nothing is shared between instances);
-* implements whole-state get/set and JSON serialization (no pickle).
+* implements whole-state get/set and JSON serialization (no pickle);
+* answers every bad call with a message naming the variable and value (docs/reliability.md).
+
+What pythonfmu 0.7's C wrapper makes of the Python side (measured, docs/reliability.md):
+``do_step`` returning False gives ``fmi2Discard``; *any* exception leaving a slave method gives
+``fmi2Fatal`` (the wrapper logs ``repr(exception)`` and releases its references to the instance);
+``set_*``/``exit_initialization_mode`` have no other failure status -- ``fmi2Error`` cannot be
+returned from Python. So: a refused parameter, a call in the wrong state or an unknown value
+reference raises (``fmi2Fatal`` with the message; :func:`fatal_error` keeps the instance alive so
+that ``fmi2FreeInstance`` stays safe); a non-finite or absurd input is refused at ``fmi2SetReal``
+(value not stored, error logged) and the next ``fmi2DoStep`` returns ``fmi2Discard`` until a valid
+value is set; a failing step returns ``fmi2Discard`` with the state unchanged (retry possible).
+Every message goes through :func:`escape_log`: the wrapper hands it to the host's logger as
+the C *format* string.
 
 Only the standard library and pythonfmu are imported at module level, so that a missing numpy
 or numba is reported clearly instead of as an ImportError traceback.
@@ -15,8 +28,10 @@ or numba is reported clearly instead of as an ImportError traceback.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import json
+import math
 import os
 import sys
 
@@ -24,7 +39,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Integer, Real, String
 
-from ..errors import RobopidError
+from ..errors import RobopidError, RobotDescriptionError
 
 #: Python packages the FMUs need at run time: (import name, minimum version).
 REQUIREMENTS = (("numpy", "1.24"), ("numba", "0.58"))
@@ -46,9 +61,77 @@ class FmuStateError(RobopidError, ValueError):
     """An FMU state that does not belong to this FMU (wrong format, robot or size)."""
 
 
+class FmuParameterError(RobotDescriptionError):
+    """FMU parameter values the FMU cannot run with (each named with its value).
+
+    A ``ValueError``; a :class:`RobotDescriptionError` because the parameters complete the
+    robot description (masses, gravity, initial state).
+    """
+
+
+class FmuCallError(RobopidError, RuntimeError):
+    """An FMI call the FMU refuses: wrong state, unknown value reference, wrong type."""
+
+
+#: Largest accepted |value| of a position-like input or state (rad or m).
+POSITION_BOUND = 1e6
+#: Largest accepted |value| of a velocity-like input or state (rad/s or m/s).
+VELOCITY_BOUND = 1e6
+#: Largest accepted |value| of a torque input (N.m or N).
+TORQUE_BOUND = 1e9
+
+#: Instances an exception left (see :func:`fatal_error`): kept alive for the rest of the process.
+_FATAL_REFS = []
+
+
 def escape_log(message: str) -> str:
     """``message`` with ``%`` doubled: pythonfmu passes log messages as C format strings."""
     return str(message).replace("%", "%%")
+
+
+def fatal_error(slave, function: str, exc: BaseException) -> BaseException:
+    """Prepare ``exc`` for leaving ``slave`` through pythonfmu (the host sees ``fmi2Fatal``).
+
+    Logs ``function: exc`` for the host, escapes ``%`` in the exception's text (the wrapper
+    logs ``repr(exc)`` as a C format string) and keeps the instance, its log queue and class
+    alive: pythonfmu 0.7 releases its references to them both when the exception arrives and
+    again in ``fmi2FreeInstance``, which would otherwise free live objects.
+    Returns ``exc`` (re-raise it).
+    """
+    text = str(exc) if str(exc).startswith(function) else f"{function}: {exc}"
+    if not getattr(exc, "_robopid_escaped", False):
+        try:
+            slave.log(f"{getattr(slave, 'instance_name', '?')}: {text}", Fmi2Status.error)
+        except Exception:  # pragma: no cover - logging must never mask the error
+            pass
+        exc.args = (escape_log(text),)
+        try:
+            exc._robopid_escaped = True
+        except AttributeError:  # pragma: no cover - exceptions without a __dict__
+            pass
+        _FATAL_REFS.append((slave, getattr(slave, "log_queue", None), type(slave)))
+    return exc
+
+
+def fmi_call(function: str):
+    """Decorator of an FMI entry point: an exception leaves through :func:`fatal_error`."""
+
+    def decorate(method):
+        @functools.wraps(method)
+        def entry(self, *args, **kwargs):
+            try:
+                return method(self, *args, **kwargs)
+            except Exception as exc:
+                raise fatal_error(self, function, exc) from None
+
+        return entry
+
+    return decorate
+
+
+def is_finite(value) -> bool:
+    """True for a finite float (``x - x`` is exactly 0.0 only for finite x)."""
+    return not (value - value)
 
 
 def requirements_txt() -> str:
@@ -156,9 +239,9 @@ class TableSlave(Fmi2Slave):
         super().__init__(**kwargs)
         problems = missing_requirements()
         if problems:
-            message = escape_log(requirement_message(self.modelName, problems))
+            message = requirement_message(self.modelName, problems)
             self.log(message, Fmi2Status.fatal)
-            raise FmuRequirementError(message)
+            raise FmuRequirementError(escape_log(message))
         resources = self.resources or os.path.dirname(os.path.abspath(sys.modules[type(self).__module__].__file__))
         self.robot_description = read_robot_file(resources)
         self.table = self.variable_table(self.robot_description)
@@ -169,6 +252,7 @@ class TableSlave(Fmi2Slave):
                 store.append(var.start)
         self.initialized = False
         self.time = 0.0
+        self._refused = {}  # value reference -> (name, value) of inputs refused at fmi2SetReal
         for var in self.table:
             getter, setter = self._accessors(var)
             self.register_variable(_TYPES[var.type](
@@ -180,6 +264,12 @@ class TableSlave(Fmi2Slave):
                 getter=getter,
                 setter=setter,
             ))
+
+        by_name = {var.name: var for var in self.table}
+        self._table_of = {vr: by_name[v.name] for vr, v in self.vars.items()}
+
+    #: Largest accepted |input| (in the inputs' units); larger or non-finite ones are refused.
+    input_bound = math.inf
 
     # -- hooks for subclasses ----------------------------------------------------------------
     def variable_table(self, robot_description: dict) -> list:
@@ -213,21 +303,134 @@ class TableSlave(Fmi2Slave):
         def getter():
             return store[i]
 
+        slave = self
+        fixed = var.variability == "fixed"
+        name = var.name
+
         def setter(value):
+            if fixed and slave.initialized:
+                raise FmuCallError(f"{name} is a fixed parameter: it can be set only before "
+                                   f"fmi2ExitInitializationMode (tried {value!r} at t = {slave.time!r} s)")
             store[i] = cast(value)
             notify(group)
 
         return getter, setter
+
+    def refuse_input(self, vr: int, value) -> None:
+        """Refuse a non-finite or absurd input: keep the old value, log, fail the next doStep."""
+        var = self._table_of[vr]
+        self._refused[vr] = (var.name, value)
+        self.log_error(f"fmi2SetReal at t = {self.time!r} s: input {var.name} = {value!r} refused "
+                       f"(expected a finite value with |{var.name}| <= {self.input_bound:g}); "
+                       f"the previous value {float(self.values[var.group][var.index])!r} is kept and "
+                       f"fmi2DoStep returns fmi2Discard until a valid value is set")
+
+    def accept_inputs(self, vrs) -> None:
+        """Forget refusals of inputs in ``vrs`` that were set to valid values since."""
+        for vr in vrs:
+            self._refused.pop(vr, None)
+
+    def step_refusal(self, current_time, step_size):
+        """Why a doStep from ``current_time`` over ``step_size`` cannot run (None if it can)."""
+        if not self.initialized:
+            return f"doStep at t = {current_time!r} s before fmi2ExitInitializationMode"
+        if not (step_size >= 0.0 and step_size - step_size == 0.0):
+            return (f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; "
+                    f"expected a finite h >= 0")
+        if self._refused:
+            names = ", ".join(f"{name} = {value!r}" for name, value in self._refused.values())
+            return (f"doStep from t = {current_time!r} s: refused input(s) {names} not replaced "
+                    f"by a valid value (finite, |value| <= {self.input_bound:g})")
+        return None
+
+    def _variables(self, vrs, kind, function):
+        """The table entries of ``vrs``, checked to exist and be of ``kind`` (else FmuCallError)."""
+        table = self._table_of
+        out = []
+        for vr in vrs:
+            var = table.get(vr)
+            if var is None:
+                raise FmuCallError(f"{function}: unknown value reference {vr!r} (this FMU has "
+                                   f"value references 0..{len(table) - 1})")
+            if var.type != kind:
+                raise FmuCallError(f"{function}: {var.name} (value reference {vr}) is a {var.type} "
+                                   f"variable, not {kind}")
+            out.append(var)
+        return out
+
+    def _set_checked(self, vrs, values, kind, function):
+        vrs, values = list(vrs), list(values)
+        for var in self._variables(vrs, kind, function):
+            if var.causality not in ("input", "parameter"):
+                raise FmuCallError(f"{function}: {var.name} is {'an' if var.causality[0] in 'aeiou' else 'a'} "
+                                   f"{var.causality} and cannot be set")
+        for vr, value in zip(vrs, values):
+            var = self._table_of[vr]
+            if var.causality == "input" and kind == "Real" and not (-self.input_bound <= value <= self.input_bound):
+                self.refuse_input(vr, value)
+            else:
+                self.vars[vr].setter(value)
+                self._refused.pop(vr, None)
+
+    # -- generic fmi2Get/Set (the slaves' fast paths fall back to these) ---------------------------
+    @fmi_call("fmi2GetReal")
+    def get_real(self, vrs):
+        self._variables(vrs, "Real", "fmi2GetReal")
+        return [float(self.vars[vr].getter()) for vr in vrs]
+
+    @fmi_call("fmi2GetInteger")
+    def get_integer(self, vrs):
+        self._variables(vrs, "Integer", "fmi2GetInteger")
+        return [int(self.vars[vr].getter()) for vr in vrs]
+
+    @fmi_call("fmi2GetBoolean")
+    def get_boolean(self, vrs):
+        self._variables(vrs, "Boolean", "fmi2GetBoolean")
+        return [bool(self.vars[vr].getter()) for vr in vrs]
+
+    @fmi_call("fmi2GetString")
+    def get_string(self, vrs):
+        self._variables(vrs, "String", "fmi2GetString")
+        return [str(self.vars[vr].getter()) for vr in vrs]
+
+    @fmi_call("fmi2SetReal")
+    def set_real(self, vrs, values):
+        self._set_checked(vrs, values, "Real", "fmi2SetReal")
+
+    @fmi_call("fmi2SetInteger")
+    def set_integer(self, vrs, values):
+        self._set_checked(vrs, values, "Integer", "fmi2SetInteger")
+
+    @fmi_call("fmi2SetBoolean")
+    def set_boolean(self, vrs, values):
+        self._set_checked(vrs, values, "Boolean", "fmi2SetBoolean")
+
+    @fmi_call("fmi2SetString")
+    def set_string(self, vrs, values):
+        self._set_checked(vrs, values, "String", "fmi2SetString")
+
+    @fmi_call("fmi2EnterInitializationMode")
+    def enter_initialization_mode(self):
+        pass
+
+    @fmi_call("fmi2Terminate")
+    def terminate(self):
+        pass
+
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        """Queue ``msg`` for the host's logger, ``%`` escaped (it is used as a C format string)."""
+        super().log(escape_log(msg), status, category)
 
     def value(self, group: str):
         """Scalar parameter value of ``group``."""
         return self.values[group][0]
 
     def log_error(self, message: str) -> None:
-        """Log an error for the host (``%`` escaped)."""
-        self.log(escape_log(f"{self.instance_name}: {message}"), Fmi2Status.error)
+        """Log an error for the host (``%`` escaped by :meth:`log`)."""
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
 
     # -- FMU state -------------------------------------------------------------------------------
+    @fmi_call("fmi2GetFMUstate")
     def _get_fmu_state(self):
         return {
             "format": STATE_FORMAT,
@@ -239,7 +442,10 @@ class TableSlave(Fmi2Slave):
             "internal": self.internal_state(),
         }
 
+    @fmi_call("fmi2SetFMUstate")
     def _set_fmu_state(self, state):
+        if isinstance(state, dict) and "unreadable" in state:
+            raise FmuStateError(f"{self.instance_name}: serialized FMU state not readable: {state['unreadable']}")
         if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
             raise FmuStateError(f"{self.instance_name}: not a robopid FMU state (expected format "
                                 f"{STATE_FORMAT!r}, got {type(state).__name__})")
@@ -254,6 +460,7 @@ class TableSlave(Fmi2Slave):
             store[:] = values
         self.initialized = bool(state["initialized"])
         self.time = float(state["time"])
+        self._refused.clear()
         self.restore_internal_state(state["internal"])
 
     @staticmethod
@@ -262,4 +469,9 @@ class TableSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(state: bytes):
-        return json.loads(bytes(state).decode("utf-8"))
+        # a static method has no instance to keep alive (fatal_error): never raise here, let
+        # fmi2SetFMUstate refuse the result instead
+        try:
+            return json.loads(bytes(state).decode("utf-8"))
+        except Exception as exc:
+            return {"unreadable": f"{type(exc).__name__}: {exc}"}

@@ -1,0 +1,402 @@
+"""Reliability of the built plant and controller FMUs under bad input, wrong call order, blow-up.
+
+Every case drives a real FMU binary through fmpy's low-level FMI 2.0 calls in a subprocess
+(pythonfmu 0.7 cannot load two pythonfmu binaries and re-instantiate in one process, so each
+FMU gets its own process; within it every case uses a fresh instance, freed afterwards -- also
+after fmi2Fatal, which checks that freeing stays safe). The host logger formats each message
+like a C host: ``libc.snprintf(buf, size, message)`` with the message as the format and no
+arguments, so an unescaped ``%s``/``%n`` would misformat or crash the process.
+
+Expected statuses follow from what pythonfmu 0.7 can return (docs/reliability.md): a refused
+parameter, a call in the wrong state or an unknown value reference -> fmi2Fatal (4); a step that
+cannot run -> fmi2Discard (2); a refused input at fmi2SetReal -> fmi2OK with an error logged,
+then fmi2Discard at the next doStep.
+
+``python tests/test_fmu_reliability.py FMU_DIR`` prints the markdown table of docs/reliability.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.fmu
+
+HERE = Path(__file__).resolve().parent
+SRC = HERE.parent / "src"
+NAN, INF = math.nan, math.inf
+#: Instance name with C format directives: a host would crash on it unless every message is escaped.
+HOSTILE_NAME = "arm %s %n %d 100% done"
+OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
+
+# -- cases: (id, ops, expected status of the last op, text the log must contain) -------------------
+# ops: ("init", {name: value}) = setup + enter + set + exit (the exit is one op);
+#      ("enter", {name: value}) = setup + enter + set; ("exit",); ("step", t, h);
+#      ("set", name, value) / ("seti", name, value); ("get", name); ("getvr", vr); ("setvr", vr, value);
+#      ("geti", name); ("garbage_state",).
+PLANT_CASES = [
+    ("mass factor negative", [("enter", {"mass_factor[2]": -1.0}), ("exit",)], FATAL, "mass_factor[2] = -1.0"),
+    ("mass factor zero", [("enter", {"mass_factor[1]": 0.0}), ("exit",)], FATAL, "mass_factor[1] = 0.0"),
+    ("mass factor nan", [("enter", {"mass_factor[3]": NAN}), ("exit",)], FATAL, "mass_factor[3] = nan"),
+    ("mass factor inf", [("enter", {"mass_factor[1]": INF}), ("exit",)], FATAL, "mass_factor[1] = inf"),
+    ("unknown integrator", [("enter", {"integrator": 7}), ("exit",)], FATAL, "integrator = 7"),
+    ("max_substep zero", [("enter", {"max_substep": 0.0}), ("exit",)], FATAL, "max_substep = 0.0"),
+    ("tolerance nan", [("enter", {"tolerance": NAN}), ("exit",)], FATAL, "tolerance = nan"),
+    ("viscous friction negative", [("enter", {"viscous_friction[1]": -0.1}), ("exit",)], FATAL,
+     "viscous_friction[1] = -0.1"),
+    ("coulomb friction nan", [("enter", {"coulomb_friction[2]": NAN}), ("exit",)], FATAL,
+     "coulomb_friction[2] = nan"),
+    ("q0 nan", [("enter", {"q0[2]": NAN}), ("exit",)], FATAL, "q0[2] = nan"),
+    ("qd0 inf", [("enter", {"qd0[1]": INF}), ("exit",)], FATAL, "qd0[1] = inf"),
+    ("gravity nan", [("enter", {"gravity[3]": NAN}), ("exit",)], FATAL, "gravity[3] = nan"),
+    ("two bad parameters, both named", [("enter", {"mass_factor[1]": -2.0, "integrator": 9}), ("exit",)],
+     FATAL, "2 invalid parameter value(s)"),
+    ("q0[4] on a 3-joint FMU (unknown value reference)", [("enter", {}), ("setvr", "next", 0.1)], FATAL,
+     "unknown value reference"),
+    ("doStep before initialization", [("step", 0.0, 1e-3)], DISCARD, "before fmi2ExitInitializationMode"),
+    ("setReal of a fixed parameter after initialization", [("init", {}), ("set", "mass_factor[1]", 2.0)],
+     FATAL, "mass_factor[1] is a fixed parameter"),
+    ("getReal of an unknown value reference", [("init", {}), ("getvr", 100000)], FATAL,
+     "unknown value reference 100000"),
+    ("setReal of an output", [("init", {}), ("set", "q[1]", 1.0)], FATAL, "q[1] is an output"),
+    ("getInteger of a Real", [("init", {}), ("geti", "q[1]")], FATAL, "q[1] (value reference"),
+    ("doStep with h = nan", [("init", {}), ("step", 0.0, NAN)], DISCARD, "h = nan"),
+    ("doStep with h < 0", [("init", {}), ("step", 0.0, -1e-3)], DISCARD, "h = -0.001"),
+    ("tau nan at setReal", [("init", {}), ("set", "tau[1]", NAN)], OK, "input tau[1] = nan refused"),
+    ("doStep after tau nan", [("init", {}), ("set", "tau[1]", NAN), ("step", 0.0, 1e-3)], DISCARD,
+     "tau[1] = nan"),
+    ("retry after tau nan replaced", [("init", {}), ("set", "tau[1]", NAN), ("step", 0.0, 1e-3),
+                                      ("set", "tau[1]", 0.1), ("step", 0.0, 1e-3)], OK, None),
+    ("tau_dist inf at doStep", [("init", {}), ("set", "tau_dist[2]", INF), ("step", 0.0, 1e-3)], DISCARD,
+     "tau_dist[2] = inf"),
+    ("tau beyond the torque bound", [("init", {}), ("set", "tau[3]", 1e12), ("step", 0.0, 1e-3)], DISCARD,
+     "tau[3] = 1000000000000.0"),
+    ("absurd torque: blow-up in one step", [("init", {"max_substep": 1.0}), ("set", "tau[1]", 1e9),
+                                            ("set", "tau[2]", -1e9), ("step", 0.0, 1.0)], DISCARD,
+     "beyond the sane bound"),
+    ("too-large RK4 step: blow-up", [("init", {"max_substep": 100.0, "qd0[1]": 50.0, "qd0[2]": 50.0}),
+                                     ("step", 0.0, 100.0)], DISCARD, "state unchanged"),
+    ("retry with a small step after blow-up", [("init", {"max_substep": 1.0}), ("set", "tau[1]", 1e9),
+                                               ("step", 0.0, 1.0), ("step", 0.0, 1e-6)], OK, None),
+    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], FATAL, "not readable"),
+]
+
+CONTROLLER_CASES = [
+    ("lambda zero", [("enter", {"lambda": 0.0}), ("exit",)], FATAL, "lambda = 0.0"),
+    ("lambda negative", [("enter", {"lambda": -0.5}), ("exit",)], FATAL, "lambda = -0.5"),
+    ("lambda nan", [("enter", {"lambda": NAN}), ("exit",)], FATAL, "lambda = nan"),
+    ("nominal mass factor zero", [("enter", {"nominal_mass_factor[2]": 0.0}), ("exit",)], FATAL,
+     "nominal_mass_factor[2] = 0.0"),
+    ("nominal mass factor negative", [("enter", {"nominal_mass_factor[1]": -1.0}), ("exit",)], FATAL,
+     "nominal_mass_factor[1] = -1.0"),
+    ("nominal mass factor inf", [("enter", {"nominal_mass_factor[3]": INF}), ("exit",)], FATAL,
+     "nominal_mass_factor[3] = inf"),
+    ("torque limit negative", [("enter", {"tau_max[1]": -1.0}), ("exit",)], FATAL, "tau_max[1] = -1.0"),
+    ("torque limit nan", [("enter", {"tau_max[2]": NAN}), ("exit",)], FATAL, "tau_max[2] = nan"),
+    ("sample time negative", [("enter", {"sample_time": -1e-3}), ("exit",)], FATAL, "sample_time = -0.001"),
+    ("unknown mode", [("enter", {"mode": 3}), ("exit",)], FATAL, "mode = 3"),
+    ("q[4] on a 3-joint FMU (unknown value reference)", [("enter", {}), ("setvr", "next", 0.1)], FATAL,
+     "unknown value reference"),
+    ("doStep before initialization", [("step", 0.0, 1e-3)], DISCARD, "before fmi2ExitInitializationMode"),
+    ("setReal of a fixed parameter after initialization", [("init", {}), ("set", "lambda", 0.2)], FATAL,
+     "lambda is a fixed parameter"),
+    ("getReal of an unknown value reference", [("init", {}), ("getvr", 100000)], FATAL,
+     "unknown value reference 100000"),
+    ("setReal of a calculated parameter", [("init", {}), ("set", "kp", 1.0)], FATAL,
+     "kp is a calculatedParameter"),
+    ("doStep with h = inf", [("init", {}), ("step", 0.0, INF)], DISCARD, "h = inf"),
+    ("q nan at setReal", [("init", {}), ("set", "q[1]", NAN)], OK, "input q[1] = nan refused"),
+    ("getReal tau after q nan: finite, previous input", [("init", {}), ("set", "q[1]", NAN), ("get", "tau[1]")],
+     OK, None),
+    ("doStep after qd inf", [("init", {}), ("set", "qd[2]", INF), ("step", 0.0, 1e-3)], DISCARD, "qd[2] = inf"),
+    ("q_ref beyond the bound", [("init", {}), ("set", "q_ref[3]", 1e300), ("step", 0.0, 1e-3)], DISCARD,
+     "q_ref[3] = 1e+300"),
+    ("retry after q nan replaced", [("init", {}), ("set", "q[1]", NAN), ("step", 0.0, 1e-3),
+                                    ("set", "q[1]", 0.2), ("step", 0.0, 1e-3)], OK, None),
+    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], FATAL, "not readable"),
+]
+
+
+# -- inside the subprocess -----------------------------------------------------------------------
+def _c_host_logger(sink):
+    """An fmpy logger callback that formats the message like a C host: snprintf(buf, n, message)."""
+    import ctypes
+    import ctypes.util
+
+    from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+    libc = ctypes.CDLL(ctypes.util.find_library("c"))
+    libc.snprintf.restype = ctypes.c_int
+
+    def logger(env, instance_name, status, category, message):
+        buf = ctypes.create_string_buffer(8192)
+        libc.snprintf(buf, ctypes.c_size_t(len(buf)), message)  # the message is the format
+        sink.append((int(status), message.decode("utf-8", "replace"), buf.value.decode("utf-8", "replace")))
+
+    return fmi2CallbackLoggerTYPE(logger)
+
+
+class Host:
+    """One FMU driven through raw FMI 2.0 calls (fmpy), with a C-formatting logger."""
+
+    def __init__(self, path):
+        import fmpy
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions)
+
+        self.md = read_model_description(path)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.type = {v.name: v.type for v in self.md.modelVariables}
+        self.unzip = extract(path)
+        self.log = []
+        self._logger = _c_host_logger(self.log)
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+        self.fmu = None
+        self._FMU2Slave = FMU2Slave
+
+    def instantiate(self, name):
+        if self.fmu is None:
+            self.fmu = self._FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
+                                       modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instanceName = name
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+
+    def free(self):
+        self.fmu.fmi2FreeInstance(self.fmu.component)
+
+    def call(self, function, *args):
+        """Status of fmi2<function>(component, *args) (fmpy's exception turned back into the status)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return int(getattr(self.fmu, "fmi2" + function)(self.fmu.component, *args))
+        except FMICallException as exc:
+            return int(exc.status)
+
+    def set(self, name_or_vr, value):
+        import ctypes
+
+        if isinstance(name_or_vr, str) and self.type[name_or_vr] == "Integer":
+            return self.call("SetInteger", (ctypes.c_uint * 1)(self.vr[name_or_vr]), 1, (ctypes.c_int * 1)(int(value)))
+        vr = self.vr[name_or_vr] if isinstance(name_or_vr, str) else name_or_vr
+        return self.call("SetReal", (ctypes.c_uint * 1)(vr), 1, (ctypes.c_double * 1)(value))
+
+    def get(self, name_or_vr, integer=False):
+        import ctypes
+
+        vr = self.vr[name_or_vr] if isinstance(name_or_vr, str) else name_or_vr
+        if integer:
+            out = (ctypes.c_int * 1)()
+            return self.call("GetInteger", (ctypes.c_uint * 1)(vr), 1, out), out[0]
+        out = (ctypes.c_double * 1)()
+        return self.call("GetReal", (ctypes.c_uint * 1)(vr), 1, out), out[0]
+
+    def get_many(self, names):
+        import ctypes
+
+        vrs = [self.vr[n] for n in names]
+        out = (ctypes.c_double * len(vrs))()
+        return self.call("GetReal", (ctypes.c_uint * len(vrs))(*vrs), len(vrs), out), list(out)
+
+    def set_many(self, names, values):
+        import ctypes
+
+        vrs = [self.vr[n] for n in names]
+        return self.call("SetReal", (ctypes.c_uint * len(vrs))(*vrs), len(vrs),
+                         (ctypes.c_double * len(vrs))(*values))
+
+
+def _run_ops(host, ops):
+    """Run ``ops``; returns (status of each op, values read). Stops after fmi2Fatal."""
+    import ctypes
+
+    statuses, values = [], []
+    for op in ops:
+        kind = op[0]
+        if kind in ("init", "enter"):
+            status = max(host.call("SetupExperiment", 0, 0.0, 0.0, 0, 0.0), host.call("EnterInitializationMode"))
+            for name, value in op[1].items():
+                status = max(status, host.set(name, value))
+            if kind == "init":
+                status = max(status, host.call("ExitInitializationMode"))
+        elif kind == "exit":
+            status = host.call("ExitInitializationMode")
+        elif kind == "step":
+            status = host.call("DoStep", op[1], op[2], 1)
+        elif kind == "set":
+            status = host.set(op[1], op[2])
+        elif kind == "setvr":
+            vr = max(host.vr.values()) + 1 if op[1] == "next" else op[1]
+            status = host.set(vr, op[2])
+        elif kind in ("get", "getvr"):
+            status, value = host.get(op[1])
+            values.append(value)
+        elif kind == "geti":
+            status, value = host.get(op[1], integer=True)
+        elif kind == "garbage_state":
+            junk = b"%s%n not json"
+            state = ctypes.c_void_p()
+            status = host.call("DeSerializeFMUstate", ctypes.create_string_buffer(junk, len(junk)), len(junk),
+                               ctypes.byref(state))
+            if status == OK:
+                status = host.call("SetFMUstate", state)
+        else:
+            raise ValueError(f"unknown op {kind!r}")
+        statuses.append(status)
+        if status == FATAL:
+            break
+    return statuses, values
+
+
+def _case_cases(path, cases):
+    """All ``cases`` of one FMU in this process: a fresh instance each, freed afterwards."""
+    host = Host(path)
+    results = []
+    for k, (case_id, ops, _, _) in enumerate(cases):
+        host.log.clear()
+        host.instantiate(HOSTILE_NAME if k % 2 else f"case{k}")
+        statuses, values = _run_ops(host, ops)
+        # also after fmi2Fatal: freeing must not crash (the process exit code checks that)
+        host.free()
+        results.append({"id": case_id, "statuses": statuses, "values": values,
+                        "name": host.fmu.instanceName, "log": list(host.log)})
+    return results
+
+
+# -- test side ----------------------------------------------------------------------------------
+def _run(case, *args, timeout=600):
+    code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
+            f"import test_fmu_reliability as m; "
+            f"print('RESULT=' + json.dumps(m._case_{case}(*json.loads(sys.argv[1]))))")
+    proc = subprocess.run([sys.executable, "-c", code, json.dumps(args)], capture_output=True, text=True,
+                          timeout=timeout, cwd=str(HERE))
+    assert proc.returncode == 0, f"case {case} failed (rc {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
+    return json.loads(line[len("RESULT="):])
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    from robopid.fmu.builder import build_robot_fmus
+
+    out = tmp_path_factory.mktemp("fmus")
+    plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=out)
+    return {"plant": str(plant), "controller": str(controller)}
+
+
+@pytest.fixture(scope="module")
+def outcomes(fmus):
+    """{kind: {case id: result}} from one subprocess per FMU."""
+    out = {}
+    for kind, cases in (("plant", PLANT_CASES), ("controller", CONTROLLER_CASES)):
+        results = _run("cases", fmus[kind], _jsonable(cases))
+        out[kind] = {r["id"]: r for r in results}
+    return out
+
+
+def _jsonable(cases):
+    return json.loads(json.dumps(cases))  # nan/inf survive (Python's json writes NaN/Infinity)
+
+
+ALL_CASES = [("plant",) + c for c in PLANT_CASES] + [("controller",) + c for c in CONTROLLER_CASES]
+
+
+@pytest.mark.parametrize("kind, case_id, ops, expected, text", ALL_CASES,
+                         ids=[f"{c[0]}: {c[1]}" for c in ALL_CASES])
+def test_bad_input_is_answered_with_the_status_and_a_named_message(outcomes, kind, case_id, ops, expected, text):
+    result = outcomes[kind][case_id]
+    assert result["statuses"][-1] == expected, result
+    assert len(result["statuses"]) == len(ops)  # nothing stopped early (a fatal only at the end)
+    if text is not None:
+        assert any(text in formatted for _, _, formatted in result["log"]), result["log"]
+    if expected == OK and text is not None:  # a refused input is logged as an error
+        assert any(status == ERROR for status, _, _ in result["log"])
+
+
+@pytest.mark.parametrize("kind", ["plant", "controller"])
+def test_every_message_survives_a_c_format_logger(outcomes, kind):
+    """Each message, formatted by snprintf as the format string, reads as intended (one '%')."""
+    seen_hostile = 0
+    for result in outcomes[kind].values():
+        for _, raw, formatted in result["log"]:
+            assert formatted == raw.replace("%%", "%"), (raw, formatted)
+            if result["name"] == HOSTILE_NAME and formatted.startswith(HOSTILE_NAME + ":"):
+                seen_hostile += 1
+    assert seen_hostile >= 5  # the instance name with %s %n %d reached the host intact
+
+
+def test_refused_input_keeps_the_outputs_finite_and_the_previous_value(outcomes):
+    result = outcomes["controller"]["getReal tau after q nan: finite, previous input"]
+    assert result["statuses"] == [OK, OK, OK]
+    assert math.isfinite(result["values"][0])
+
+
+def test_blow_up_leaves_the_state_unchanged_and_a_smaller_step_succeeds(outcomes):
+    result = outcomes["plant"]["retry with a small step after blow-up"]
+    assert result["statuses"][-2:] == [DISCARD, OK]
+    assert any("beyond the sane bound" in f or "non-finite" in f for _, _, f in result["log"])
+
+
+# -- in-process: requirement messages -----------------------------------------------------------
+def test_missing_package_and_old_python_give_a_clear_message(monkeypatch):
+    from robopid.fmu import slave_base
+
+    problems = slave_base.missing_requirements((("surely_not_installed_pkg", "1.0"),))
+    assert len(problems) == 1 and "surely_not_installed_pkg" in problems[0] and "cannot be imported" in problems[0]
+    monkeypatch.setattr(slave_base, "PYTHON_MIN", (99, 0))
+    problems = slave_base.missing_requirements(())
+    assert problems and "Python 99.0 or newer is needed" in problems[0] and sys.executable in problems[0]
+    message = slave_base.requirement_message("NeuroArm3Plant", problems)
+    assert "pythonfmu deploy -f NeuroArm3Plant.fmu" in message and "pip install numpy>=" in message
+
+
+def test_requirement_failure_escapes_percent_for_the_host(monkeypatch, tmp_path):
+    from robopid.fmu import slave_base
+    from robopid.fmu.plant import PlantSlave
+
+    monkeypatch.setattr(slave_base, "missing_requirements", lambda requirements=None: ["100% missing"])
+    with pytest.raises(slave_base.FmuRequirementError) as info:
+        PlantSlave(instance_name="p", resources=str(tmp_path))
+    assert "100%% missing" in str(info.value)  # the wrapper hands repr(exc) to the host as a format
+
+
+def _markdown(outcomes):
+    rows = ["| component | case | call | status | message excerpt |", "|---|---|---|---|---|"]
+    labels = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
+    calls = {"init": "fmi2ExitInitializationMode", "enter": "fmi2SetReal", "exit": "fmi2ExitInitializationMode",
+             "step": "fmi2DoStep", "set": "fmi2SetReal", "setvr": "fmi2SetReal", "get": "fmi2GetReal",
+             "getvr": "fmi2GetReal", "geti": "fmi2GetInteger", "garbage_state": "fmi2SetFMUstate"}
+    for kind, cases in (("plant", PLANT_CASES), ("controller", CONTROLLER_CASES)):
+        for case_id, ops, _, text in cases:
+            r = outcomes[kind][case_id]
+            errors = [f for s, _, f in r["log"] if s >= ERROR and not f.startswith("Fatal py")]
+            msg = errors[-1] if errors else ""
+            if r["statuses"][-1] == OK and text is None:
+                msg = "— (no error: the call ran normally)"
+            msg = msg.split(": ", 1)[1] if ": " in msg else msg
+            if text and text in msg and len(msg) > 110:
+                i = max(0, msg.index(text) - 30)
+                msg = ("…" if i else "") + msg[i:i + 110] + "…"
+            elif len(msg) > 110:
+                msg = msg[:110] + "…"
+            rows.append(f"| {kind} | {case_id} | {calls[ops[-1][0]]} | {labels[r['statuses'][-1]]} | "
+                        f"{msg.replace('|', '/')} |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    fmu_dir = Path(sys.argv[1])
+    res = {}
+    for kind, cases in (("plant", PLANT_CASES), ("controller", CONTROLLER_CASES)):
+        res[kind] = {r["id"]: r for r in _run("cases", str(next(fmu_dir.glob(f"*{kind.title()}.fmu"))),
+                                              _jsonable(cases))}
+    print(_markdown(res))

@@ -1,0 +1,183 @@
+"""Property-based tests of the built FMUs (hypothesis): random parameters, inputs and call sequences.
+
+Property: no call crashes the process or returns fmi2Error/fmi2Fatal for valid parameters, and
+no call returns a non-finite output with fmi2OK; a discarded doStep leaves the outputs as they
+were. Inputs are random floats over the whole double range, 10 % of them non-finite; steps
+include 0, tiny, huge and non-finite sizes; sequences mix calls before and after initialization
+and FMU-state snapshots/restores.
+
+Each FMU runs in its own subprocess (pythonfmu 0.7: one instance per process is safe) with ONE
+instance, reset by fmi2Reset between examples. The example count is printed (``-s``) and checked.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.fmu
+
+HERE = Path(__file__).resolve().parent
+SRC = HERE.parent / "src"
+#: Examples per FMU (keeps the file well under 60 s on the shared machine).
+MAX_EXAMPLES = 300
+OK, DISCARD = 0, 2
+
+
+def _case_hypothesis(path, kind, max_examples):
+    import ctypes
+
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from test_fmu_reliability import Host
+
+    host = Host(path)
+    host.instantiate(f"hyp_{kind}")
+    md_vars = host.md.modelVariables
+    n = sum(1 for v in md_vars if v.name.startswith("q0[")) if kind == "plant" else \
+        sum(1 for v in md_vars if v.name.startswith("q_ref["))
+    inputs = [v.name for v in md_vars if v.causality == "input"]
+    outputs = [v.name for v in md_vars if v.causality == "output"]
+    stats = {"examples": 0, "calls": 0, "status": {}, "first": True}
+
+    def idx(name):
+        return [f"{name}[{i + 1}]" for i in range(n)]
+
+    def fvec(lo, hi):
+        return st.lists(st.floats(lo, hi), min_size=n, max_size=n)
+
+    if kind == "plant":
+        params = st.fixed_dictionaries({
+            "mass_factor": fvec(0.05, 20.0), "q0": fvec(-math.pi, math.pi), "qd0": fvec(-5.0, 5.0),
+            "viscous_friction": fvec(0.0, 5.0), "max_substep": st.sampled_from([1e-3, 5e-3, 0.05])})
+    else:
+        params = st.fixed_dictionaries({
+            "lambda": st.floats(0.01, 5.0), "nominal_mass_factor": fvec(0.05, 20.0),
+            "tau_max": st.lists(st.one_of(st.just(0.0), st.floats(0.0, 1e3)), min_size=n, max_size=n),
+            "sample_time": st.sampled_from([0.0, 1e-3, 4e-3]), "mode": st.sampled_from([1, 2])})
+    value = st.one_of(st.floats(allow_nan=False, allow_infinity=False),
+                      st.floats(-10.0, 10.0), st.floats(-10.0, 10.0),
+                      st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, 1e6, -1e9, 5e-324]))
+    h = st.one_of(st.sampled_from([0.0, 1e-6, 1e-3, 1e-2, 0.1, 1.0, 10.0, -1e-3, math.nan, math.inf]),
+                  st.floats(0.0, 2.0))
+    op = st.one_of(
+        st.tuples(st.just("set"), st.lists(st.tuples(st.sampled_from(inputs), value), min_size=1, max_size=6)),
+        st.tuples(st.just("step"), h),
+        st.tuples(st.just("get")),
+        st.tuples(st.just("snapshot")),
+        st.tuples(st.just("restore")),
+    )
+
+    def check_get(where):
+        status, values = host.get_many(outputs)
+        stats["calls"] += 1
+        stats["status"][status] = stats["status"].get(status, 0) + 1
+        assert status == OK, (where, status, host.log[-3:])
+        assert all(math.isfinite(v) for v in values), (where, values)
+        return values
+
+    def run(function, *args):
+        status = host.call(function, *args)
+        stats["calls"] += 1
+        stats["status"][status] = stats["status"].get(status, 0) + 1
+        return status
+
+    @settings(max_examples=max_examples, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(params=params, before=st.lists(op, max_size=4), after=st.lists(op, min_size=1, max_size=20))
+    def prop(params, before, after):
+        stats["examples"] += 1
+        if not stats["first"]:
+            assert run("Reset") == OK, host.log[-3:]
+        stats["first"] = False
+        host.log.clear()
+        assert run("SetupExperiment", 0, 0.0, 0.0, 0, 0.0) == OK
+        snapshots = []
+        t = 0.0
+
+        def play(ops, initialized):
+            nonlocal t
+            for o in ops:
+                if o[0] == "set":
+                    names, values = zip(*o[1])
+                    assert host.set_many(list(names), list(values)) == OK, host.log[-3:]
+                    stats["calls"] += 1
+                elif o[0] == "step":
+                    before_step = check_get("before step")
+                    status = run("DoStep", t, o[1], 1)
+                    assert status in (OK, DISCARD), (status, host.log[-3:])
+                    if not initialized or not (0.0 <= o[1] < math.inf):
+                        assert status == DISCARD
+                    after_step = check_get("after step")
+                    if status == DISCARD and kind == "plant":  # state (q, qd, ee) unchanged
+                        keep = [i for i, name in enumerate(outputs) if not name.startswith("qdd")]
+                        assert [after_step[i] for i in keep] == [before_step[i] for i in keep]
+                    if status == OK:
+                        t += o[1]
+                elif o[0] == "get":
+                    check_get("get")
+                elif o[0] == "snapshot" and initialized:
+                    state = ctypes.c_void_p()
+                    assert run("GetFMUstate", ctypes.byref(state)) == OK
+                    snapshots.append((state, t))
+                elif o[0] == "restore" and snapshots:
+                    state, t = snapshots[-1]
+                    assert run("SetFMUstate", state) == OK, host.log[-3:]
+
+        assert run("EnterInitializationMode") == OK
+        names, values = [], []
+        for group, val in params.items():
+            if isinstance(val, list):
+                names += idx(group)
+                values += val
+            elif group != "mode":
+                names.append(group)
+                values.append(val)
+        assert host.set_many(names, values) == OK
+        if "mode" in params:
+            assert host.set("mode", params["mode"]) == OK
+        play(before, False)
+        assert run("ExitInitializationMode") == OK, host.log[-3:]
+        play(after, True)
+        for state, _ in snapshots:
+            host.call("FreeFMUstate", ctypes.byref(state))
+
+    prop()
+    host.free()
+    del stats["first"]
+    return stats
+
+
+def _run(case, *args, timeout=600):
+    code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
+            f"import test_fmu_hypothesis as m; "
+            f"print('RESULT=' + json.dumps(m._case_{case}(*json.loads(sys.argv[1]))))")
+    proc = subprocess.run([sys.executable, "-c", code, json.dumps(args)], capture_output=True, text=True,
+                          timeout=timeout, cwd=str(HERE))
+    assert proc.returncode == 0, f"case {case} failed (rc {proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
+    return json.loads(line[len("RESULT="):])
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    from robopid.fmu.builder import build_robot_fmus
+
+    out = tmp_path_factory.mktemp("fmus")
+    plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=out)
+    return {"plant": str(plant), "controller": str(controller)}
+
+
+@pytest.mark.parametrize("kind", ["plant", "controller"])
+def test_random_parameters_inputs_and_sequences_never_crash_or_leak_nan(fmus, kind):
+    stats = _run("hypothesis", fmus[kind], kind, MAX_EXAMPLES)
+    print(f"\n{kind}: {stats['examples']} hypothesis examples, {stats['calls']} FMI calls, statuses {stats['status']}")
+    assert stats["examples"] == MAX_EXAMPLES
+    assert set(stats["status"]) <= {str(OK), str(DISCARD)}
+    assert int(stats["status"].get(str(DISCARD), 0)) > 0  # the bad inputs/steps were really exercised

@@ -525,3 +525,25 @@ def test_resume_never_takes_results_of_another_scenario_version(toy, tmp_path):
     assert (tmp_path / "out" / "results.csv").read_bytes() == before  # untouched, still the old version's
     with pytest.raises(ScenarioError, match="cannot resume"):
         run_scenario(first, tmp_path / "out", progress=False, resume=True)
+
+
+def test_ctrl_c_in_a_terminal_signals_the_whole_process_group(toy, tmp_path):
+    """Ctrl-C reaches robopid run *and* its variant process: same outcome (130, completed variants kept)."""
+    path = write(tmp_path, toy, [("a", {}), ("slow", {"plant.slow": 1.0})])
+    out = tmp_path / "out"
+    env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05")
+    proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(path), "--out", str(out),
+                             "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    try:
+        assert _wait_for(lambda: (out / "results.csv").is_file(), proc), proc.communicate()
+        time.sleep(1.0)
+        os.killpg(proc.pid, signal.SIGINT)  # what the terminal does: the whole foreground group
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, stderr
+    assert "interrupted (SIGINT) during variant 'slow'" in stderr and "Traceback" not in stderr
+    assert variants_in(out / "results.csv") == ["a"]
+    assert "**INTERRUPTED**" in (out / "summary.md").read_text()

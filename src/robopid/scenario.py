@@ -1346,7 +1346,9 @@ def _simulate_isolated(job: Mapping, progress):
         job_file, result = os.path.join(tmp, "job.json"), os.path.join(tmp, "result.json")
         with open(job_file, "w", encoding="utf-8") as fh:
             json.dump(job, fh)
-        code = "import sys; from robopid.scenario import _variant_worker_main as m; sys.exit(m(sys.argv[1], sys.argv[2]))"
+        # SIGINT ignored before anything is imported: Ctrl-C in a terminal reaches this child too
+        code = ("import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); import sys; "
+                "from robopid.scenario import _variant_worker_main as m; sys.exit(m(sys.argv[1], sys.argv[2]))")
         proc = subprocess.Popen([sys.executable, "-c", code, job_file, result], stdout=subprocess.PIPE, text=True,
                                 env=env)
         try:

@@ -49,6 +49,13 @@ _CHILD = textwrap.dedent(
         else:
             r = simulate(s.system, s.experiment, record=s.record)
         np.save(out, r.to_structured())
+    elif case == "container":                # fmpy's FMU container, simulated by fmpy
+        from fmpy import read_model_description, simulate_fmu
+        md = read_model_description(src)
+        outs = [v.name for v in md.modelVariables if v.causality == "output"]
+        r = simulate_fmu(src, start_time=0.0, stop_time=float(sys.argv[4]), step_size=1e-3,
+                         output_interval=1e-3, output=outs)
+        np.save(out, r)
     elif case == "scenario_master":          # our master on the scenario file (variant argv[4])
         from robopid.cosim import simulate
         from robopid.scenario import build_system, load_scenario, resolve_scenario
@@ -207,6 +214,29 @@ def test_jacobi_scenario_differs_from_fmpy_only_by_the_start(tmp_path):
     n = len(ours) - 1
     diff = np.abs(ref["controller.tau[2]"][:n] - ours["controller.tau[2]"][1:n + 1])
     assert diff.max() > 1e-6
+
+
+def test_fmpy_container_fmu_agrees_with_our_gauss_seidel(fig6_ssp, tmp_path):
+    """fmpy's container of the archive == our master's Gauss-Seidel run of it, to 1e-9.
+
+    The container copies connections once after each step in list order (non-feedthrough
+    sources first, see robopid.ssp.container_fmu): for plant -> feedthrough controller -> plant
+    that is our Gauss-Seidel update, not fmpy's SSP loop.  fmpy's ``simulate_fmu`` records the
+    outputs at t_k as row k (like ours), and the container's own time accumulates (the stimulus
+    FMU snaps to the grid).
+    """
+    from robopid.ssp import container_fmu
+
+    fmu = container_fmu(fig6_ssp, tmp_path / "container.fmu")
+    ref = _child("container", fmu, tmp_path / "container.npy", "5.0")
+    ours = _child("ssp_master", fig6_ssp, tmp_path / "gs.npy")
+    assert len(ref) == len(ours) == 5001
+    np.testing.assert_allclose(ref["time"], ours["time"], rtol=0, atol=1e-9)
+    cols = [c for c in ref.dtype.names if c != "time" and c in ours.dtype.names]  # not the stimulus FMU's
+    assert {"plant.q[1]", "plant.qd[2]", "controller.tau[3]", "plant.qdd[1]"} <= set(cols)
+    worst = max(float(np.max(np.abs(ref[c] - ours[c]))) for c in cols)
+    assert worst <= 1e-9
+    assert ours["plant.q[1]"][-1] == pytest.approx(1.0, abs=0.05)  # the loop did its job
 
 
 # ----------------------------------------------------------------------------- CLI and errors

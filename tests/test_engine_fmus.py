@@ -173,3 +173,50 @@ def test_mass_variation_behaviour_agrees_across_plants(loops):
         np.testing.assert_allclose(effect[p], effect["plant"], atol=1e-9)
     # the mass variation changes the response at all (else the comparison says nothing)
     assert np.abs(effect["plant"]).max() > 1e-3
+
+
+# -- the swap scenario: a variant replaces the plant FMU ------------------------------------------
+def _scenario_copy(fmus, tmp_path, text=None):
+    import shutil
+
+    (tmp_path / "fmus").mkdir()
+    (tmp_path / "scenarios").mkdir()
+    names = {"plant": "NeuroArm3Plant", "controller": "NeuroArm3Controller",
+             "pinocchio": "NeuroArm3PinocchioPlant", "mujoco": "NeuroArm3MujocoPlant"}
+    for key, name in names.items():
+        shutil.copy(fmus[key], tmp_path / "fmus" / f"{name}.fmu")
+    source = (HERE.parent / "scenarios" / "swap_plants.toml").read_text(encoding="utf-8")
+    path = tmp_path / "scenarios" / "swap_plants.toml"
+    path.write_text(text(source) if text else source, encoding="utf-8")
+    return path
+
+
+def test_swap_scenario_selects_each_plant_fmu(fmus, tmp_path):
+    from robopid.scenario import load_scenario, resolve_scenario, variant_job
+
+    resolved = resolve_scenario(load_scenario(_scenario_copy(fmus, tmp_path)), require_binaries=True)
+    plants = {label: Path(c["fmu"]).name for label in resolved.parameters
+              for c in variant_job(resolved, label)["components"] if c["name"] == "plant"}
+    assert plants == {"rodrigues nominal": "NeuroArm3Plant.fmu", "pinocchio nominal": "NeuroArm3PinocchioPlant.fmu",
+                      "mujoco nominal": "NeuroArm3MujocoPlant.fmu", "rodrigues +30%": "NeuroArm3Plant.fmu",
+                      "pinocchio +30%": "NeuroArm3PinocchioPlant.fmu", "mujoco +30%": "NeuroArm3MujocoPlant.fmu"}
+    controllers = {Path(c["fmu"]).name for label in resolved.parameters
+                   for c in variant_job(resolved, label)["components"] if c["name"] == "controller"}
+    assert controllers == {"NeuroArm3Controller.fmu"}
+    assert resolved.parameters["pinocchio +30%"]["plant"]["mass_factor[2]"] == 1.3
+
+
+def test_swap_scenario_rejects_a_replacement_without_the_plant_contract(fmus, tmp_path):
+    from robopid.scenario import ScenarioError, load_scenario
+
+    path = _scenario_copy(fmus, tmp_path, lambda s: s.replace(
+        'fmu.plant = "../fmus/NeuroArm3MujocoPlant.fmu"\n"plant.mass_factor"',
+        'fmu.plant = "../fmus/NeuroArm3Controller.fmu"\n"plant.mass_factor"'))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    text = str(info.value)
+    assert "variants[6].fmu.plant: NeuroArm3Controller.fmu has no variable 'tau_dist[1]'" in text
+    assert "variants[6].fmu.plant: NeuroArm3Controller.fmu: q[1] has causality input, NeuroArm3Plant.fmu has output" in text
+    path.write_text(path.read_text(encoding="utf-8").replace("fmu.plant", "fmu.ctrl", 1), encoding="utf-8")
+    with pytest.raises(ScenarioError, match=r"variants\[1\]\.fmu\.ctrl: unknown component 'ctrl'"):
+        load_scenario(path)

@@ -26,7 +26,7 @@ from robopid.cosim.errors import (
     FmuFileError,
     SystemCheckError,
 )
-from robopid.cosim.fmu import FmuDescription, FmuInstance, Variable, load_fmu
+from robopid.cosim.fmu import FmuDescription, FmuInstance, Variable, check_fmu, load_fmu
 from robopid.cosim.master import Component, Experiment, Observer, System, default_record, simulate
 from robopid.cosim.recorders import Recorder, Results, read_results_csv, write_results_csv
 from robopid.cosim.stimuli import (
@@ -71,6 +71,7 @@ __all__ = [
     "default_record",
     "feedthrough_order",
     "load_fmu",
+    "check_fmu",
     "read_results_csv",
     "simulate",
     "write_results_csv",

@@ -547,3 +547,12 @@ def test_ctrl_c_in_a_terminal_signals_the_whole_process_group(toy, tmp_path):
     assert "interrupted (SIGINT) during variant 'slow'" in stderr and "Traceback" not in stderr
     assert variants_in(out / "results.csv") == ["a"]
     assert "**INTERRUPTED**" in (out / "summary.md").read_text()
+
+
+def test_unwritable_output_is_one_line_and_exit_1(toy, tmp_path):
+    path = write(tmp_path, toy, [("a", {})], stop=0.1)
+    blocker = tmp_path / "not_a_dir"
+    blocker.write_text("a file where the output directory should be")
+    proc = robopid_run(path, "--out", blocker / "out")
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert f"robopid run: cannot write the results: " in proc.stderr and "not_a_dir" in proc.stderr

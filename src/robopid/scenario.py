@@ -1718,6 +1718,9 @@ def run_from_args(args) -> int:
     except KeyboardInterrupt:  # outside a variant (loading, metrics): whatever was written stays
         print("robopid run: interrupted (SIGINT)", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as exc:  # output directory not writable, disk full: the previous files stay intact
+        print(f"robopid run: cannot write the results: {exc}", file=sys.stderr)
+        return 1
     if report.metrics:
         print(format_metrics_markdown(report.metrics), end="")
     for label, message in report.failures.items():

@@ -100,6 +100,95 @@ def overshoot(time, q, start):
     return np.array([(q[i, before].max() - 1.0) / (1.0 - start[i]) for i in range(3)])
 
 
+# -- the engine plant slaves in-process (no FMU built) --------------------------------------------
+@pytest.fixture(scope="module")
+def resources(tmp_path_factory):
+    """A resources folder as an engine plant FMU carries it: robot.json + robot.urdf (NeuroArm-3)."""
+    import shutil
+
+    import robopid
+    from robopid.fmu.engine_plant import URDF_FILE
+    from robopid.fmu.robot_json import chain_to_json
+    from robopid.fmu.slave_base import ROBOT_FILE
+
+    folder = tmp_path_factory.mktemp("engine_resources")
+    path = robopid.builtin_urdf_path("neuroarm3")
+    (folder / ROBOT_FILE).write_text(chain_to_json(robopid.load_robot(path).model), encoding="utf-8")
+    shutil.copyfile(path, folder / URDF_FILE)
+    return str(folder)
+
+
+def _slave(kind, resources, **values):
+    from robopid.fmu.engine_plant import ENGINE_SLAVES
+
+    slave = ENGINE_SLAVES[kind](instance_name=kind, resources=resources)
+    for name, value in values.items():
+        var = next(v for v in slave.vars.values() if v.name == name)
+        if type(var).__name__ == "Integer":
+            slave.set_integer([var.value_reference], [int(value)])
+        else:
+            slave.set_real([var.value_reference], [float(value)])
+    return slave
+
+
+def _get(slave, names):
+    vrs = [next(v.value_reference for v in slave.vars.values() if v.name == n) for n in names]
+    return np.array(slave.get_real(vrs))
+
+
+def _names(prefix, n=3):
+    return [f"{prefix}[{i + 1}]" for i in range(n)]
+
+
+@pytest.mark.parametrize("kind", ["pinocchio", "mujoco"])
+def test_engine_slave_outputs_before_init_and_qdd_feedthrough(kind, resources):
+    """q = q0 before initialization; qdd = our Rodrigues forward dynamics at (q0, 0, tau) (independent)."""
+    import robopid
+
+    robot = robopid.load_robot("neuroarm3")
+    tau = np.array([0.5, -1.0, 0.25])
+    slave = _slave(kind, resources, **{"q0[2]": Q0[1], "mass_factor[3]": 1.3,
+                                       **{f"tau[{i + 1}]": t for i, t in enumerate(tau)}})
+    assert _get(slave, _names("q")).tolist() == Q0
+    true = robot.with_mass_factors(np.array([1.0, 1.0, 1.3]))
+    np.testing.assert_allclose(_get(slave, _names("qdd")), true.forward_dynamics(np.array(Q0), np.zeros(3), tau),
+                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(_get(slave, _names("ee")), robot.end_effector(np.array(Q0)), atol=1e-12)
+
+
+@pytest.mark.parametrize("kind, name, value, message", [
+    ("pinocchio", "integrator", 5, "integrator = 5"),
+    ("pinocchio", "max_substep", 0.0, "max_substep = 0.0"),
+    ("mujoco", "integrator", 9, "integrator = 9"),
+    ("mujoco", "timestep", -1e-4, "timestep = -0.0001"),
+    ("mujoco", "mass_factor[2]", 0.0, r"mass_factor\[2\] = 0.0"),
+])
+def test_engine_slave_bad_parameter_is_named(kind, name, value, message, resources):
+    slave = _slave(kind, resources, **{name: value})
+    slave.setup_experiment(0.0)
+    with pytest.raises(ValueError, match=message):
+        slave.exit_initialization_mode()
+
+
+@pytest.mark.parametrize("kind", ["pinocchio", "mujoco"])
+def test_engine_slave_state_round_trip(kind, resources):
+    slave = _slave(kind, resources, **{"q0[2]": Q0[1], "tau[1]": 0.3})
+    slave.setup_experiment(0.0)
+    slave.exit_initialization_mode()
+    for k in range(5):
+        assert slave.do_step(k * 1e-3, 1e-3)
+    state = slave._fmu_state_from_bytes(slave._fmu_state_to_bytes(slave._get_fmu_state()))
+    first = []
+    for k in range(5):
+        slave.do_step((5 + k) * 1e-3, 1e-3)
+        first.append(_get(slave, _names("q") + _names("qd")))
+    fresh = _slave(kind, resources)
+    fresh._set_fmu_state(state)
+    for k in range(5):
+        fresh.do_step((5 + k) * 1e-3, 1e-3)
+        assert _get(fresh, _names("q") + _names("qd")).tobytes() == first[k].tobytes()
+
+
 # -- results shared by the tests (each loop simulated once) ---------------------------------------
 @pytest.fixture(scope="module")
 def loops(fmus):

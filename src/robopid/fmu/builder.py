@@ -6,6 +6,11 @@ the robot description as JSON (``robot.json``) and ``requirements.txt`` (read by
 ``pythonfmu deploy``). After ``pythonfmu build`` the modelDescription.xml is completed from the
 variable table (:mod:`robopid.fmu.model_description`).
 
+Engine plants (``engine="pinocchio"`` / ``"mujoco"``, :mod:`robopid.fmu.engine_plant`) carry
+the robot's URDF as ``resources/robot.urdf`` as well, and their ``requirements.txt`` adds
+``pin`` / ``mujoco``; their variables are our plant's contract plus the engine's options
+(docs/plant-interface.md).
+
 >>> from robopid.fmu.builder import build_builtin_fmus
 >>> paths = build_builtin_fmus("fmus")                    # doctest: +SKIP
 """

@@ -6,7 +6,8 @@ of a given FMU per process is safe) and times the stepping loop only, from step 
 (the robot FMUs load their compiled kernels during the first steps, ~0.3 s) to the end of the
 loop: our master through an observer's ``step_complete`` / ``simulation_complete``, fmpy's
 ``simulate_ssp`` by wrapping its ``do_step`` / ``free_fmu`` (each adds one Python call per step
-or per component step, < 1 % here).  Each number is the median over ``--repeats`` subprocesses.
+or per component step, < 1 % here).  Each number is the median over ``--repeats`` subprocesses; compared cases run alternately and
+the ratio is the median of the per-pair ratios.
 
 Systems
 -------
@@ -301,22 +302,33 @@ def _child_main(argv) -> None:
     os._exit(0)  # fmpy's own loops do not release pythonfmu's static state; skip exit handlers
 
 
+def _once(case: str, args) -> float:
+    proc = subprocess.run([sys.executable, __file__, "--case", case, *map(str, args)], capture_output=True,
+                          text=True, timeout=600, cwd=ROOT)
+    line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")), None)
+    if proc.returncode != 0 or line is None:
+        raise SystemExit(f"case {case} {args} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
+    return json.loads(line[7:])
+
+
 def measure(case: str, *args, repeats: int) -> float:
     """Median seconds per step over ``repeats`` subprocesses."""
-    values = []
+    return statistics.median(_once(case, args) for _ in range(repeats))
+
+
+def measure_pair(a: tuple, b: tuple, repeats: int) -> tuple[float, float, float]:
+    """Medians of two cases run alternately (a, b, a, b, ...: the machine's load hits both alike)
+    and the median of the per-pair ratios b/a."""
+    va, vb = [], []
     for _ in range(repeats):
-        proc = subprocess.run([sys.executable, __file__, "--case", case, *map(str, args)], capture_output=True,
-                              text=True, timeout=600, cwd=ROOT)
-        line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")), None)
-        if proc.returncode != 0 or line is None:
-            raise SystemExit(f"case {case} {args} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
-        values.append(json.loads(line[7:]))
-    return statistics.median(values)
+        va.append(_once(a[0], a[1:]))
+        vb.append(_once(b[0], b[1:]))
+    return statistics.median(va), statistics.median(vb), statistics.median(y / x for x, y in zip(va, vb))
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3, help="subprocesses per measurement (median)")
+    parser.add_argument("--repeats", type=int, default=5, help="subprocesses per measurement (median)")
     args = parser.parse_args()
     from robopid.ssp import export_ssp
 
@@ -333,15 +345,13 @@ def main() -> int:
         dummy_ssp = export_ssp(dummy_toml, tmp / "dummy.ssp", variant="nominal")
 
         rows = []
-        print(f"# bench_master: medians of {r} subprocesses, loop only, h = 1 ms; µs per macro step\n")
+        print(f"# bench_master: medians of {r} subprocesses, loop only (from step {WARM}), h = 1 ms; µs per macro step\n")
         print("## Same SSP archive: our master (Jacobi) vs fmpy.ssp.simulation.simulate_ssp\n")
         print("| system | steps | ours | simulate_ssp | ratio | target |")
         print("|---|---|---|---|---|---|")
         for label, ssp, n, target in (("paper (NeuroArm3 plant + controller)", paper_ssp, N_PAPER, 2.0),
                                       ("two do-nothing FMUs", dummy_ssp, N_DUMMY, 3.0)):
-            ours = measure("ssp_ours", ssp, repeats=r)
-            theirs = measure("ssp_fmpy", ssp, repeats=r)
-            ratio = theirs / ours
+            ours, theirs, ratio = measure_pair(("ssp_ours", ssp), ("ssp_fmpy", ssp), r)
             rows.append((label, ours, theirs))
             print(f"| {label} | {n} | {ours * us:.1f} | {theirs * us:.1f} | {ratio:.2f}× faster | "
                   f"≥ {target:g}× {'met' if ratio >= target else 'NOT met'} |", flush=True)
@@ -358,17 +368,15 @@ def main() -> int:
         print("\n## Issue 4: the master's own overhead (scenario's Gauss-Seidel scheme)\n")
         rec = json.dumps([f"plant.{b}[{i}]" for b in ("q", "qd") for i in (1, 2, 3)]
                          + [f"controller.tau[{i}]" for i in (1, 2, 3)])
-        paper = measure("scenario_master", paper_toml, "[]", repeats=r)
-        dummy = measure("scenario_master", dummy_toml, "[]", repeats=r)
-        dummy_rec = measure("scenario_master", dummy_toml, rec, repeats=r)
-        hand = measure("hand_loop", dplant, dctrl, N_DUMMY, repeats=r)
+        dummy, paper, a = measure_pair(("scenario_master", dummy_toml, "[]"), ("scenario_master", paper_toml, "[]"), r)
+        hand, dummy_rec, b = measure_pair(("hand_loop", dplant, dctrl, N_DUMMY),
+                                          ("scenario_master", dummy_toml, rec), r)
         print("| measurement | µs per step |")
         print("|---|---|")
         print(f"| master, paper scenario (all outputs recorded) | {paper * us:.1f} |")
         print(f"| master, two do-nothing FMUs (all outputs recorded) | {dummy * us:.1f} |")
         print(f"| master, two do-nothing FMUs (recording q, qd, tau) | {dummy_rec * us:.1f} |")
         print(f"| hand-written fmpy loop, two do-nothing FMUs (recording q, qd, tau) | {hand * us:.1f} |")
-        a, b = paper / dummy, dummy_rec / hand
         print(f"\n(a) paper / do-nothing = {a:.2f}×  (target ≤ 2×: {'met' if a <= 2 else 'NOT met'})")
         print(f"(b) master / hand-written loop = {b:.2f}×  (target ≤ 1.2×: {'met' if b <= 1.2 else 'NOT met'})")
     print(f"\ntotal benchmark wall time {time.perf_counter() - started:.0f} s")

@@ -34,9 +34,7 @@ FMUs with system- or component-level inline/``.ssv`` parameter bindings) back in
 from __future__ import annotations
 
 import atexit
-import contextlib
 import json
-import math
 import os
 import re
 import shutil
@@ -46,8 +44,8 @@ import threading
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
-from xml.sax.saxutils import escape, quoteattr
+from typing import Sequence
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
@@ -254,19 +252,19 @@ def export_ssp(scenario, out, variant: str | None = None) -> Path:
     labels = list(resolved.parameters)
     label = labels[0] if variant is None else variant
     if label not in resolved.parameters:
-        raise SspError(f"export-ssp: scenario '{sc.name}' has no variant {label!r}; expected one of {labels}")
+        raise SspError(f"scenario '{sc.name}' has no variant {label!r}; expected one of {labels}")
     system, experiment = build_system(resolved, label)
     out = Path(out)
     if out.suffix != ".ssp":
-        raise SspError(f"export-ssp: output file {str(out)!r} must end in '.ssp'")
+        raise SspError(f"output file {str(out)!r} must end in '.ssp'")
 
     descriptions = {c.name: load_fmu(c.fmu_path) for c in system.components}
     for comp in system.components:
         if comp.step_multiple != 1:
-            raise SspError(f"export-ssp: component '{comp.name}' has step_multiple = {comp.step_multiple}; "
+            raise SspError(f"component '{comp.name}' has step_multiple = {comp.step_multiple}; "
                            "SSP 1.0 has no multi-rate communication, expected 1")
     if STIMULUS_COMPONENT in descriptions:
-        raise SspError(f"export-ssp: component name '{STIMULUS_COMPONENT}' is reserved for the stimulus FMU")
+        raise SspError(f"component name '{STIMULUS_COMPONENT}' is reserved for the stimulus FMU")
 
     connections = [_Conn(c.source, c.destination, c.gain, c.offset) for c in system.connections]
     connected = {c.target for c in connections}
@@ -279,10 +277,10 @@ def export_ssp(scenario, out, variant: str | None = None) -> Path:
     for target, signal in system.stimulus_list():
         kind = type(signal).__name__
         if kind == "GaussianNoise":
-            raise SspError(f"export-ssp: the noise stimulus on {target!r} is added to a connection; "
+            raise SspError(f"the noise stimulus on {target!r} is added to a connection; "
                            "SSP 1.0 cannot express it (remove it from the scenario to export)")
         if target in connected:
-            raise SspError(f"export-ssp: stimulus on {target!r} adds to a connection; SSP cannot express it")
+            raise SspError(f"stimulus on {target!r} adds to a connection; SSP cannot express it")
         if isinstance(signal, Constant):
             comp, var = target.split(".", 1)
             bindings[target] = (descriptions[comp].variables[var].type, float(signal.value))

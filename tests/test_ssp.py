@@ -286,3 +286,40 @@ def test_read_ssp_errors_name_the_file(tmp_path):
     bad.write_text("not a zip")
     with pytest.raises(SspError, match=r"bad\.ssp: not an SSP archive"):
         read_ssp(bad)
+
+
+def test_read_ssp_takes_ssv_files_and_component_bindings(fig6_ssp, tmp_path):
+    """The same values bound from a .ssv file (system level) and a component-level binding."""
+    import re
+
+    from robopid.ssp import read_ssp
+
+    with zipfile.ZipFile(fig6_ssp) as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    ssd = members["SystemStructure.ssd"].decode()
+    pset = re.search(r"<ssv:ParameterSet.*?</ssv:ParameterSet>", ssd, re.S).group(0)
+    pset_no_lambda = pset.replace('<ssv:Parameter name="controller.lambda"><ssv:Real value="0.1"/></ssv:Parameter>', "")
+    assert pset_no_lambda != pset
+    ssv = ('<?xml version="1.0" encoding="UTF-8"?>\n'
+           + pset_no_lambda.replace("<ssv:ParameterSet ", '<ssv:ParameterSet xmlns:ssv='
+                                    '"http://ssp-standard.org/SSP1/SystemStructureParameterValues" ', 1))
+    binding = re.search(r"<ssd:ParameterBinding>.*?</ssd:ParameterBinding>", ssd, re.S).group(0)
+    ssd = ssd.replace(binding, '<ssd:ParameterBinding source="resources/variant.ssv"/>')
+    comp_binding = ('<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+                    '<ssv:ParameterSet version="1.0" name="c"><ssv:Parameters>'
+                    '<ssv:Parameter name="lambda"><ssv:Real value="0.25"/></ssv:Parameter>'
+                    '</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>'
+                    '</ssd:ParameterBindings>')
+    ssd = re.sub(r'(<ssd:Component name="controller"[^>]*>\s*<ssd:Connectors>.*?</ssd:Connectors>)',
+                 lambda m: m.group(1) + comp_binding, ssd, count=1, flags=re.S)
+    members["SystemStructure.ssd"] = ssd.encode()
+    members["resources/variant.ssv"] = ssv.encode()
+    out = tmp_path / "ssv.ssp"
+    with zipfile.ZipFile(out, "w") as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    ssp = read_ssp(out)
+    comps = {c.name: c for c in ssp.system.components}
+    assert comps["plant"].parameters["mass_factor[3]"] == 1.1
+    assert comps["controller"].start_values["q_ref[2]"] == 1.0
+    assert comps["controller"].parameters["lambda"] == 0.25

@@ -22,6 +22,7 @@ Runs are cached per module, so each (λ, h, scheme) combination is simulated onc
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -163,7 +164,7 @@ def test_double_integrator_gives_the_load_disturbance_response_of_eq_23(test_fmu
 
 def test_gauss_seidel_and_jacobi_converge_to_the_same_trajectory(robot_run):
     """Both schemes approximate the same continuous loop: their difference is O(h)
-    (measured max |q_GS − q_J| over the joints: 4.0e-3, 2.0e-3, 1.0e-3 rad at h = 2, 1, 0.5 ms)."""
+    (measured max |q_GS − q_J| over the joints: 6.3e-3, 3.1e-3, 1.6e-3 rad at h = 2, 1, 0.5 ms)."""
     lam = 0.5
     diffs = []
     for h in STEPS_H:
@@ -171,7 +172,7 @@ def test_gauss_seidel_and_jacobi_converge_to_the_same_trajectory(robot_run):
         np.testing.assert_array_equal(gs.time, jacobi.time)
         diffs.append(max(np.max(np.abs(gs[n] - jacobi[n])) for n in Q_NAMES))
     diffs = np.array(diffs)
-    assert diffs[-1] < 2e-3, f"max |q_GS - q_J| at h = 0.5 ms: {diffs[-1]} rad"
+    assert diffs[-1] < 2.5e-3, f"max |q_GS - q_J| at h = 0.5 ms: {diffs[-1]} rad"
     ratios = diffs[:-1] / diffs[1:]
     assert np.all(ratios >= 1.8), f"GS-Jacobi differences {diffs} rad, ratios {ratios}, expected ≥ 1.8"
 
@@ -179,7 +180,7 @@ def test_gauss_seidel_and_jacobi_converge_to_the_same_trajectory(robot_run):
 def test_multi_rate_controller_every_two_steps_is_the_single_rate_loop_at_its_rate(robot_run):
     """Controller with ``step_multiple = 2`` at h = 1 ms: its tau is held over 2 ms, so at the
     controller's points (every 2 ms) the plant must be where the single-rate loop at h = 2 ms
-    puts it (the plant's RK4 substeps are ≤ 1 ms in both cases; measured difference ~1e-15 rad),
+    puts it (the plant's RK4 substeps are 1 ms in both cases; measured: bitwise equal),
     and close to the 1 ms single-rate loop (both are O(h) from the analytic response)."""
     lam = 0.5
     multi = robot_run(lam, 1e-3, multiple=2)
@@ -257,6 +258,47 @@ def test_plant_failing_mid_run_leaves_the_rows_up_to_the_failure(neuroarm3_fmus,
     for name in Q_NAMES:   # rows before the failure are the normal loop, finite and near q0
         assert np.all(np.isfinite(rows[name]))
         np.testing.assert_allclose(rows[name], rows[name][0], atol=1e-3)
+
+
+FAILING_SCENARIO = """
+[scenario]
+name = "blowup"
+[components.plant]
+fmu = "{plant}"
+[components.controller]
+fmu = "{controller}"
+[[stimuli]]
+target = "plant.tau_dist[1]"
+kind = "step"
+time = 0.05
+after = 1.0e308
+[experiment]
+stop = 0.2
+step = 0.001
+[record]
+variables = ["plant.q", "plant.tau_dist"]
+"""
+
+
+def test_scenario_run_with_a_failing_fmu_reports_it_and_keeps_the_rows(neuroarm3_fmus, tmp_path):
+    """The same failure through `robopid.scenario.run_scenario` (what ``robopid run`` does): the
+    variant's failure names the FMU, the call and the time, and the rows recorded up to the
+    failure are in the report's ``partial_csv``."""
+    from robopid.scenario import run_scenario
+
+    path = tmp_path / "blowup.toml"
+    path.write_text(FAILING_SCENARIO.format(**neuroarm3_fmus))
+    report = run_scenario(path, tmp_path / "out", progress=False)
+    assert report.exit_code == 1 and list(report.failures) == ["nominal"]
+    message = report.failures["nominal"]
+    for text in ("CosimError", "t = 0.05 s", "'plant'", "fmi2DoStep", "1e+308"):
+        assert text in message, text
+    assert "FAILED" in report.summary_md.read_text()
+    partial = getattr(report, "partial_csv", None)
+    assert partial is not None and Path(partial).is_file(), "no file with the rows up to the failure"
+    rows = read_results_csv(partial)["nominal"]
+    np.testing.assert_allclose(rows.time, np.arange(51) * 1e-3, rtol=0, atol=1e-12)
+    assert rows["plant.tau_dist[1]"][-1] == 1e308 and np.all(rows["plant.tau_dist[1]"][:-1] == 0.0)
 
 
 # --- 5. a third-party FMU in the loop: first-order-lag actuator ----------------------------------

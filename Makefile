@@ -23,7 +23,8 @@ demo: $(STAMP)
 	$(VENV)/bin/robopid tune --lambda 0.1 --step 0.001
 	$(VENV)/bin/robopid run scenarios/paper_fig5.toml --out $(RESULTS)/paper_fig5
 	$(VENV)/bin/robopid run scenarios/paper_fig6.toml --out $(RESULTS)/paper_fig6
-	@echo "figures and tables: $(RESULTS)/paper_fig5/ and $(RESULTS)/paper_fig6/ (summary.md, *.png, results.csv)"
+	$(VENV)/bin/robopid run scenarios/swap_plants.toml --out $(RESULTS)/swap_plants
+	@echo "figures and tables: $(RESULTS)/paper_fig5/, $(RESULTS)/paper_fig6/, $(RESULTS)/swap_plants/ (summary.md, *.png, results.csv)"
 
 test: $(STAMP)
 	$(PY) -m pytest -q

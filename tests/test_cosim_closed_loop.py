@@ -113,7 +113,36 @@ def test_jacobi_one_step_delay_makes_the_error_larger(robot_run, lam):
 
 # --- 2. unit-inertia double integrator: the load-disturbance response of eq 23 -----------------
 
-def test_double_integrator_gives_the_load_disturbance_response_of_eq_23(test_fmu_dir, simulate_isolated):
+DI_LAM, DI_TD, DI_STOP = 0.5, 1.0, 6.0   # s: λ, disturbance time, horizon of the double-integrator loop
+DI_Q_REF = (0.0, 1.0, 0.5)              # rad, set points per joint
+DI_DIST = (1.0, 0.0, -2.0)              # rad/s² (= N.m on unit inertia), disturbance steps from DI_TD
+
+
+@pytest.fixture(scope="module")
+def dint_run(test_fmu_dir, simulate_isolated):
+    """``run(h, scheme="gauss-seidel") -> Results``: UnitDoubleIntegrator + LambdaPidAccel, cached."""
+    components = [Component("plant", str(test_fmu_dir / "UnitDoubleIntegrator.fmu")),
+                  Component("controller", str(test_fmu_dir / "LambdaPidAccel.fmu"), parameters={"lambda": DI_LAM})]
+    connections = []
+    for i in range(1, N + 1):
+        connections += [Connection.between(f"plant.q[{i}]", f"controller.q[{i}]"),
+                        Connection.between(f"controller.tau[{i}]", f"plant.tau[{i}]")]
+    stimuli = {f"controller.q_ref[{i}]": Constant(DI_Q_REF[i - 1]) for i in range(1, N + 1)}
+    stimuli.update({f"plant.tau_dist[{i}]": Step(time_s=DI_TD, before=0.0, after=DI_DIST[i - 1])
+                    for i in range(1, N + 1) if DI_DIST[i - 1]})
+    system = System(components, connections, stimuli)
+    cache = {}
+
+    def run(h, scheme="gauss-seidel"):
+        if (h, scheme) not in cache:
+            cache[(h, scheme)] = simulate_isolated(system, Experiment(0.0, DI_STOP, h, scheme=CouplingScheme(scheme)),
+                                                   record=Q_NAMES)
+        return cache[(h, scheme)]
+
+    return run
+
+
+def test_double_integrator_gives_the_load_disturbance_response_of_eq_23(dint_run):
     """Design: the robot FMUs cannot give eq 23 exactly (the torque disturbance is divided by a
     configuration-dependent inertia), so two test FMUs make the paper's ideal loop of eqs 14-16:
     ``UnitDoubleIntegrator`` (q'' = tau + tau_dist, exact per step: a torque *is* an acceleration)
@@ -128,36 +157,71 @@ def test_double_integrator_gives_the_load_disturbance_response_of_eq_23(test_fmu
     Measured max error at h = 2, 1, 0.5 ms, joint 1: 8.3e-4, 4.1e-4, 2.1e-4 rad, i.e. 0.18 % of
     the peak 0.9065 λ² = 0.2266 rad at h = 1 ms.
     """
-    lam, td, stop = 0.5, 1.0, 6.0
-    components = [Component("plant", str(test_fmu_dir / "UnitDoubleIntegrator.fmu")),
-                  Component("controller", str(test_fmu_dir / "LambdaPidAccel.fmu"), parameters={"lambda": lam})]
-    connections = []
-    for i in range(1, N + 1):
-        connections += [Connection.between(f"plant.q[{i}]", f"controller.q[{i}]"),
-                        Connection.between(f"controller.tau[{i}]", f"plant.tau[{i}]")]
-    stimuli = {"controller.q_ref[1]": Constant(0.0), "controller.q_ref[2]": Constant(1.0),
-               "controller.q_ref[3]": Constant(0.5),
-               "plant.tau_dist[1]": Step(time_s=td, before=0.0, after=1.0),
-               "plant.tau_dist[3]": Step(time_s=td, before=0.0, after=-2.0)}
-    system = System(components, connections, stimuli)
+    lam, td = DI_LAM, DI_TD
 
     def references(t):
-        return [load_disturbance_step_response(lam, t, amplitude=1.0, t_step=td),
-                reference_step_response(lam, t, amplitude=1.0),
-                reference_step_response(lam, t, amplitude=0.5)
-                + load_disturbance_step_response(lam, t, amplitude=-2.0, t_step=td)]
+        return [load_disturbance_step_response(lam, t, amplitude=DI_DIST[0], t_step=td),
+                reference_step_response(lam, t, amplitude=DI_Q_REF[1]),
+                reference_step_response(lam, t, amplitude=DI_Q_REF[2])
+                + load_disturbance_step_response(lam, t, amplitude=DI_DIST[2], t_step=td)]
 
-    scales = [0.906527 * lam**2, 1.0, 0.5 + 2 * 0.906527 * lam**2]  # peak of each closed form (bound)
+    peak = 0.906527 * lam**2   # of eq 23 per unit disturbance
+    scales = [peak, 1.0, 0.5 + 2 * peak]  # peak of each closed form (bound)
     errors = []
     for h in STEPS_H:
-        res = simulate_isolated(system, Experiment(0.0, stop, h), record=Q_NAMES)
+        res = dint_run(h)
         refs = references(res.time)
-        assert abs(np.max(np.abs(refs[0])) - 0.906527 * lam**2) < 1e-3 * lam**2   # the grid sees the peak
+        assert abs(np.max(np.abs(refs[0])) - peak) < 1e-3 * lam**2   # the grid sees the peak
         errors.append([np.max(np.abs(res[Q_NAMES[i]] - refs[i])) / scales[i] for i in range(N)])
     errors = np.array(errors)
     assert np.all(errors[1] < 0.01), f"errors at h = 1 ms {errors[1]} (relative to the peak), expected < 1 %"
     ratios = errors[:-1] / errors[1:]
     assert np.all(ratios >= 1.8), f"error ratios per halving of h {ratios}, expected ≥ 1.8"
+
+
+def _sampled_loop(h, n_steps, q_ref, dist):
+    """The exact sampled-data loop, built here independently: the double integrator and the
+    continuous λ-PID of eq 13 (gains of eq 25) each discretised with a zero-order hold by
+    `scipy.signal.cont2discrete`; at t_k the plant's q_k gives u_k (direct feedthrough), both
+    advance with u_k + d_k held. Returns q_k, shape (n_steps + 1,)."""
+    from scipy.signal import cont2discrete
+
+    lam = DI_LAM
+    kp, ki, kd, tf = 1 / lam**2, 1 / (4 * lam**3), 1.5 / lam, lam / 4
+    # controller state (q_f, z), inputs (q, q_ref): Tf q_f' = q - q_f, z' = q_ref - q_f,
+    # u = -kp q_f - kd (q - q_f)/Tf + ki z
+    ac = np.array([[-1 / tf, 0.0], [-1.0, 0.0]])
+    bc = np.array([[1 / tf, 0.0], [0.0, 1.0]])
+    cc = np.array([[-kp + kd / tf, ki]])
+    dc = np.array([[-kd / tf, 0.0]])
+    adc, bdc, _, _, _ = cont2discrete((ac, bc, cc, dc), h, method="zoh")
+    ap, bp, _, _, _ = cont2discrete((np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]),
+                                     np.eye(2), np.zeros((2, 1))), h, method="zoh")
+    x, xc = np.zeros(2), np.zeros(2)          # at rest at 0, controller bumpless (q_f = 0, z = 0)
+    out = np.empty(n_steps + 1)
+    for k in range(n_steps + 1):
+        out[k] = x[0]
+        w = np.array([x[0], q_ref])
+        u = (cc @ xc + dc @ w)[0]
+        d = dist if k * h >= DI_TD else 0.0
+        x = ap @ x + bp[:, 0] * (u + d)
+        xc = adc @ xc + bdc @ w
+    return out
+
+
+def test_double_integrator_loop_is_the_exact_sampled_loop_no_delay(dint_run):
+    """The sharpest no-delay check: through the master (Gauss–Seidel) the loop is the sampled
+    loop with *no* step of delay anywhere, to rounding (measured ≤ 1.2e-14 rad over 6000 steps);
+    under Jacobi (one step of delay on the controller's feedthrough) it is not (≈ 1e-3 rad)."""
+    h = 1e-3
+    gs, jacobi = dint_run(h), dint_run(h, "jacobi")
+    n_steps = len(gs.time) - 1
+    for i in range(N):
+        expected = _sampled_loop(h, n_steps, DI_Q_REF[i], DI_DIST[i])
+        gs_error = np.max(np.abs(gs[Q_NAMES[i]] - expected))
+        jacobi_error = np.max(np.abs(jacobi[Q_NAMES[i]] - expected))
+        assert gs_error < 1e-10, (Q_NAMES[i], gs_error)
+        assert jacobi_error > 1e-4, (Q_NAMES[i], jacobi_error)
 
 
 # --- 4. schemes, multi-rate, checks, failures ----------------------------------------------------

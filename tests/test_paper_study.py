@@ -174,9 +174,7 @@ def test_nominal_joint_1_disturbance_response_is_eq_23_with_pinocchios_inertia(s
     A, and (A⁻¹)₂₁ = (A⁻¹)₃₁ = 0 for this arm), so q1 after t_d must be eq 23 with that amplitude,
     A from Pinocchio at q = q_ref. Measured: within 0.2 % (λ = 0.5) and 0.9 % (λ = 0.1, O(h/λ))
     of the peak."""
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    pytest.importorskip("pinocchio")
     from reference.pinocchio_ref import PinocchioReference
     from robopid.robots import builtin_urdf_path, load_robot
 

@@ -380,9 +380,9 @@ def _markdown(outcomes):
             r = outcomes[kind][case_id]
             errors = [f for s, _, f in r["log"] if s >= ERROR and not f.startswith("Fatal py")]
             msg = errors[-1] if errors else ""
-            if r["statuses"][-1] == OK and text is None:
-                msg = "— (no error: the call ran normally)"
             msg = msg.split(": ", 1)[1] if ": " in msg else msg
+            if r["statuses"][-1] == OK and text is None:
+                msg = "— (no error; the call ran normally)"
             if text and text in msg and len(msg) > 110:
                 i = max(0, msg.index(text) - 30)
                 msg = ("…" if i else "") + msg[i:i + 110] + "…"

@@ -39,6 +39,8 @@ from .robot_json import joint_summary
 from .slave_base import (POSITION_BOUND, FmuParameterError, TableSlave, fatal_error, fmi_call)
 from .variables import MODES, controller_variables
 
+_INF = math.inf
+
 #: Position of each input group in the input array, in units of n.
 _INPUT_SLOT = {"q": 0, "qd": 1, "q_ref": 2}
 
@@ -126,17 +128,19 @@ class ControllerSlave(TableSlave):
         """
         slot = self._input_slot
         x = self._x
-        bound = POSITION_BOUND
+        hi = POSITION_BOUND
+        lo = -hi
         try:
             for vr, value in zip(vrs, values):
                 k = slot[vr]
-                if -bound <= value <= bound:
+                if lo <= value <= hi:
                     x[k] = value
                 else:
                     self.refuse_input(vr, value)
-                    continue
-                if self._refused:
-                    self._refused.pop(vr, None)
+            if self._refused:  # a valid value replaces an earlier refused one
+                for vr, value in zip(vrs, values):
+                    if -POSITION_BOUND <= value <= POSITION_BOUND:
+                        self._refused.pop(vr, None)
         except KeyError:  # not only inputs: the generic way (setters, type checks) for all of them
             super().set_real(vrs, values)
         self._stale = True
@@ -253,7 +257,7 @@ class ControllerSlave(TableSlave):
 
     def do_step(self, current_time, step_size):
         """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
-        if self._refused or not self.initialized or not (0.0 <= step_size < math.inf):
+        if self._refused or not self.initialized or not (0.0 <= step_size < _INF):
             self.log_error(self.step_refusal(current_time, step_size) or
                            f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; expected a finite h >= 0")
             return False

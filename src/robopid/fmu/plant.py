@@ -27,6 +27,10 @@ from .slave_base import (OPTIONAL_REQUIREMENTS, POSITION_BOUND, TORQUE_BOUND, VE
 from .variables import INTEGRATORS, plant_variables
 
 
+_INF = math.inf
+_BOUND = POSITION_BOUND
+assert POSITION_BOUND == VELOCITY_BOUND  # one check over [q, qd] in do_step
+
 #: Offsets of the output groups in the output array [q, qd, qdd, ee] (in units of n; ee at 3n).
 _OUTPUT_GROUPS = ("q", "qd", "qdd")
 
@@ -75,6 +79,9 @@ class PlantSlave(TableSlave):
         self._integrator_code = 1
         self._max_substep = 1e-3
         self._committed = self._x.tolist()  # starts with [q, qd] of self._x (restored after a failed step)
+        self._n2 = 2 * n
+        self._plant_step = kernels.plant_step
+        self._coulomb_velocity = integrators.COULOMB_VELOCITY
         vr_of = {v.name: vr for vr, v in self.vars.items()}
         self._input_slot = {}
         self._output_slot = {}
@@ -112,17 +119,19 @@ class PlantSlave(TableSlave):
         """
         slot = self._input_slot
         inputs = self._inputs
-        bound = TORQUE_BOUND
+        hi = TORQUE_BOUND
+        lo = -hi
         try:
             for vr, value in zip(vrs, values):
                 k = slot[vr]
-                if -bound <= value <= bound:
+                if lo <= value <= hi:
                     inputs[k] = value
                 else:
                     self.refuse_input(vr, value)
-                    continue
-                if self._refused:
-                    self._refused.pop(vr, None)
+            if self._refused:  # a valid value replaces an earlier refused one
+                for vr, value in zip(vrs, values):
+                    if -TORQUE_BOUND <= value <= TORQUE_BOUND:
+                        self._refused.pop(vr, None)
         except KeyError:
             super().set_real(vrs, values)
         self._stale = True
@@ -251,11 +260,23 @@ class PlantSlave(TableSlave):
 
     def do_step(self, current_time, step_size):
         """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
-        if self._refused or not self.initialized or not (0.0 <= step_size < math.inf):
+        if self._refused or not self.initialized or not (0.0 <= step_size < _INF):
             self.log_error(self.step_refusal(current_time, step_size) or
                            f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; expected a finite h >= 0")
             return False
         try:
+            if self._integrator_code == 1:  # the hot path, inline
+                if self._plant_step(self._robot.packed, self._x, self._inputs, self._viscous, self._coulomb,
+                                    self._coulomb_velocity, step_size, self._max_substep, self._out):
+                    out = self._out.tolist()
+                    if max(out) > _BOUND or min(out) < -_BOUND:  # rare: then look at [q, qd] only
+                        state = out[:self._n2]
+                        if max(state) > _BOUND or min(state) < -_BOUND:  # POSITION_BOUND = VELOCITY_BOUND
+                            return self._out_of_range(current_time, step_size, state)
+                    self._out_list = self._committed = out
+                    self._stale = False
+                    self.time = current_time + step_size
+                    return True
             return self._step(current_time, step_size)
         except Exception as exc:  # never leave through pythonfmu (fmi2Fatal): discard the step
             self._x[:] = self._committed[:2 * self._n]
@@ -265,18 +286,10 @@ class PlantSlave(TableSlave):
             return False
 
     def _step(self, current_time, step_size):
+        """The step outside the hot path: RK4 that failed (ok False) or the adaptive integrator."""
         n = self._n
         if self._integrator_code == 1:
-            ok = self._kernels.plant_step(
-                self._robot.packed, self._x, self._inputs, self._viscous, self._coulomb,
-                self._integrators.COULOMB_VELOCITY, step_size, self._max_substep, self._out)
-            if ok:
-                out = self._out.tolist()
-                state = out[:2 * n]
-                if max(state) > POSITION_BOUND or min(state) < -POSITION_BOUND:  # = VELOCITY_BOUND
-                    return self._out_of_range(current_time, step_size, state)
-                self._out_list = self._committed = out
-                self._stale = False
+            ok = False  # do_step's RK4 call returned a non-finite result
         else:
             np = self._np
             tol = self.value("tolerance")

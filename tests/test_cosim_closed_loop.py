@@ -284,6 +284,70 @@ def test_connection_errors_with_the_real_fmus_name_the_entry(neuroarm3_fmus, tes
         assert text in str(info.value)
 
 
+BAD_CONNECTION_SCENARIO = """
+[scenario]
+name = "bad_connection"
+connect_by_name = false
+[components.plant]
+fmu = "{plant}"
+[components.controller]
+fmu = "{controller}"
+[components.gain]
+fmu = "{gain}"
+[[connections]]
+from = "{source}"
+to = "{target}"
+[experiment]
+stop = 0.01
+step = 0.001
+"""
+
+
+def _bad_scenario(tmp_path, neuroarm3_fmus, test_fmu_dir, source, target):
+    from robopid.scenario import load_scenario, resolve_scenario
+
+    path = tmp_path / "bad_connection.toml"
+    path.write_text(BAD_CONNECTION_SCENARIO.format(plant=neuroarm3_fmus["plant"],
+                                                   controller=neuroarm3_fmus["controller"],
+                                                   gain=test_fmu_dir / "CosimGain.fmu", source=source, target=target))
+    return path, lambda: resolve_scenario(load_scenario(path))
+
+
+@pytest.mark.parametrize("source, target, expected", [
+    ("plant.qq", "controller.q", ["connections[1].from", "no variable 'qq'", "did you mean 'q'"]),
+    ("controller.tau", "plant.q", ["connections[1].to", "plant.q[1] has causality output; expected input"]),
+], ids=["unknown-variable", "wrong-causality"])
+def test_scenario_connection_errors_name_the_file_entry(neuroarm3_fmus, test_fmu_dir, tmp_path, source, target,
+                                                        expected):
+    """In a scenario file the same errors are found at validation and name the file's entry."""
+    from robopid.scenario import ScenarioError
+
+    path, resolve = _bad_scenario(tmp_path, neuroarm3_fmus, test_fmu_dir, source, target)
+    with pytest.raises(ScenarioError) as info:
+        resolve()
+    assert str(path) in str(info.value)
+    for text in expected:
+        assert text in str(info.value)
+
+
+@pytest.mark.xfail(reason="scenario validation does not check connection types and declared units yet: "
+                          "they surface only when a variant runs, as the master's SystemCheckError "
+                          "(naming the expanded 'connection k (a -> b)', not the file's connections[k])",
+                   strict=False)
+@pytest.mark.parametrize("source, target, expected", [
+    ("gain.count_out", "plant.tau_dist[1]", "type mismatch"),
+    ("plant.qd", "controller.q", "unit mismatch"),
+], ids=["type-mismatch", "unit-mismatch"])
+def test_scenario_validation_reports_type_and_unit_mismatches(neuroarm3_fmus, test_fmu_dir, tmp_path, source,
+                                                              target, expected):
+    from robopid.scenario import ScenarioError
+
+    _, resolve = _bad_scenario(tmp_path, neuroarm3_fmus, test_fmu_dir, source, target)
+    with pytest.raises(ScenarioError) as info:
+        resolve()
+    assert "connections[1]" in str(info.value) and expected in str(info.value)
+
+
 def test_unit_mismatch_is_accepted_with_an_explicit_gain(neuroarm3_fmus):
     """The unit check is about *declared* units: a given gain states the conversion."""
     components = [Component("plant", str(neuroarm3_fmus["plant"])),

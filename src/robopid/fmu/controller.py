@@ -143,6 +143,8 @@ class ControllerSlave(TableSlave):
                         self._refused.pop(vr, None)
         except KeyError:  # not only inputs: the generic way (setters, type checks) for all of them
             super().set_real(vrs, values)
+        except Exception as exc:  # pragma: no cover - pythonfmu passes floats
+            raise fatal_error(self, "fmi2SetReal", exc) from None
         self._stale = True
 
     def get_real(self, vrs):

@@ -134,6 +134,8 @@ class PlantSlave(TableSlave):
                         self._refused.pop(vr, None)
         except KeyError:
             super().set_real(vrs, values)
+        except Exception as exc:  # pragma: no cover - pythonfmu passes floats
+            raise fatal_error(self, "fmi2SetReal", exc) from None
         self._stale = True
 
     def get_real(self, vrs):

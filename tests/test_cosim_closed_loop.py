@@ -89,10 +89,11 @@ def _relative_errors(results, lam):
 @pytest.mark.parametrize("lam", [0.5, 0.1])
 def test_nominal_robot_loop_is_the_analytic_step_response_and_converges_linearly(robot_run, lam):
     """Computed torque with the exact nominal model turns the robot into q'' = u per joint, so
-    each joint must follow (λs/4 + 1)/(λs + 1)⁴. Sampling with a zero-order hold costs O(h);
-    a delay hidden in the master would show as a larger error that does not shrink with h
-    at this rate (measured: λ = 0.5: 1.7e-3, 8.5e-4, 4.3e-4 of the step; λ = 0.1: 7.8e-3,
-    3.9e-3, 1.95e-3)."""
+    each joint must follow (λs/4 + 1)/(λs + 1)⁴. Sampling with a zero-order hold costs O(h)
+    (measured: λ = 0.5: 1.7e-3, 8.5e-4, 4.3e-4 of the step; λ = 0.1: 7.8e-3, 3.9e-3, 1.95e-3,
+    ≈ 0.39 h/λ, as on the ideal double integrator). A hidden step of delay would also be O(h)
+    but larger (next test); the exact no-delay proof is
+    `test_double_integrator_loop_is_the_exact_sampled_loop_no_delay`."""
     errors = np.array([_relative_errors(robot_run(lam, h), lam) for h in STEPS_H])   # (h, joint)
     assert np.all(errors[1] < 0.01), f"λ = {lam}: error at h = 1 ms {errors[1]} of the step, expected < 1 %"
     ratios = errors[:-1] / errors[1:]

@@ -331,10 +331,6 @@ def test_scenario_connection_errors_name_the_file_entry(neuroarm3_fmus, test_fmu
         assert text in str(info.value)
 
 
-@pytest.mark.xfail(reason="scenario validation does not check connection types and declared units yet: "
-                          "they surface only when a variant runs, as the master's SystemCheckError "
-                          "(naming the expanded 'connection k (a -> b)', not the file's connections[k])",
-                   strict=False)
 @pytest.mark.parametrize("source, target, expected", [
     ("gain.count_out", "plant.tau_dist[1]", "type mismatch"),
     ("plant.qd", "controller.q", "unit mismatch"),

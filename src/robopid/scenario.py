@@ -817,6 +817,14 @@ class VariableInfo:
     causality: str
     variability: str
     type: str
+    unit: str = ""  # declared unit ("" when none)
+
+
+def _declared_unit(v) -> str:
+    unit = getattr(v, "unit", None)
+    if not unit and getattr(v, "declaredType", None) is not None:
+        unit = getattr(v.declaredType, "unit", None)
+    return unit or ""
 
 
 @dataclass(frozen=True)
@@ -847,7 +855,8 @@ def _read_description(comp: ComponentSpec, ck: _Checker, require_binary: bool = 
         ck.add(f"components.{comp.name}.fmu", str(exc))
         return {}
     return {
-        v.name: VariableInfo(v.name, v.causality or "local", v.variability or "continuous", v.type)
+        v.name: VariableInfo(v.name, v.causality or "local", v.variability or "continuous", v.type,
+                             _declared_unit(v))
         for v in md.modelVariables
     }
 
@@ -978,6 +987,15 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
             if d in targets:
                 ck.add(f"connections[{k}].to", f"{d} is already driven by {targets[d]}")
                 continue
+            s_info = known[s.split(".", 1)[0]].get(s.split(".", 1)[1])
+            d_info = known[d.split(".", 1)[0]].get(d.split(".", 1)[1])
+            if s_info is not None and d_info is not None:
+                if s_info.type != d_info.type:
+                    ck.add(f"connections[{k}]", f"type mismatch: {s} is {s_info.type}, {d} is {d_info.type}")
+                elif c.gain is None and s_info.unit and d_info.unit and s_info.unit != d_info.unit:
+                    ck.add(f"connections[{k}]", f"unit mismatch: {s} is in {s_info.unit}, {d} in {d_info.unit}; "
+                           "give a gain (and offset) that converts, e.g. gain = 1.0 if the units are "
+                           "really the same")
             targets[d] = s
             connections.append(ConnectionSpec(s, d, c.gain, c.offset))
     stim_targets = set()

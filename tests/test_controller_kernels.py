@@ -403,28 +403,34 @@ def test_slave_equals_the_controller_bitwise_and_names_bad_inputs(resources, rob
     slave._set_fmu_state(slave._fmu_state_from_bytes(blob))
     assert slave.get_real(vout) == before
     assert slave.get_real(vin) == x.tolist()
-    # a bad input is named, in the getter and in doStep (which fails without advancing)
+    # a bad input is refused at fmi2SetReal and named (docs/reliability.md): the outputs stay those
+    # of the last accepted inputs, and doStep fails (fmi2Discard) without advancing until it is fixed
     logged = []
     slave.log = lambda message, *args, **kwargs: logged.append(message)
+    good = slave.get_real(vout)
     slave.set_real(_vrs(slave, ["qd[2]"]), [math.nan])
-    with pytest.raises(ControllerError, match=r"qd\[2\] \(joint 2\) is nan"):
-        slave.get_real(vout)
+    assert any("qd[2]" in m and "nan" in m for m in logged)
+    assert slave.get_real(vout) == good
     state = slave._law.get_state()
     assert not slave.do_step(t, 1e-3)
-    assert "qd[2] (joint 2) is nan" in logged[-1] and slave._law.get_state() == state
+    assert "qd[2]" in logged[-1] and slave._law.get_state() == state
     slave.set_real(_vrs(slave, ["qd[2]"]), [0.0])
     assert not slave.do_step(t, -1e-3)
     assert "step size h" in logged[-1]
     assert slave.do_step(t, 1e-3)
     # one fmi2SetReal/GetReal call mixing inputs with parameters/calculated parameters
-    slave.set_real(_vrs(slave, ["q[1]", "lambda", "q[3]"]), [0.25, 0.3, -0.25])
-    assert slave.get_real(_vrs(slave, ["q[1]", "kp", "q[3]", "tau[1]"]))[:3] == [0.25, 1 / 0.3**2, -0.25]
+    # (lambda is a fixed parameter: after initialization it is read, not set)
+    with pytest.raises(Exception, match="lambda is a fixed parameter"):
+        slave.set_real(_vrs(slave, ["q[1]", "lambda", "q[3]"]), [0.25, 0.3, -0.25])
+    slave.set_real(_vrs(slave, ["q[1]", "q[3]"]), [0.25, -0.25])
+    lam = slave.get_real(_vrs(slave, ["lambda"]))[0]
+    assert slave.get_real(_vrs(slave, ["q[1]", "kp", "q[3]", "tau[1]"]))[:3] == [0.25, 1 / lam**2, -0.25]
     x = np.array(slave.get_real(vin))
     assert x[0] == 0.25 and x[2] == -0.25
     ctrl.set_state(slave._law.get_state())
     tau, u = ctrl.output(x[:3], x[3:6], x[6:])
     assert slave.get_real(vout) == tau.tolist() + u.tolist()
-    with pytest.raises(TypeError, match="not of type Real"):
+    with pytest.raises(Exception, match="is a Integer variable, not Real"):
         slave.get_real(_vrs(slave, ["tau[1]", "mode"]))
 
 

@@ -21,8 +21,17 @@ ROOT = Path(__file__).resolve().parents[1]
 FIG6 = ROOT / "scenarios" / "paper_fig6.toml"
 FMUS = [ROOT / "fmus" / "NeuroArm3Plant.fmu", ROOT / "fmus" / "NeuroArm3Controller.fmu"]
 
-pytestmark = pytest.mark.skipif(not all(p.is_file() for p in FMUS),
-                                reason="fmus/NeuroArm3*.fmu not built (python build_fmus.py)")
+pytestmark = pytest.mark.fmu
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _project_fmus():
+    """The scenarios point at ../fmus/: build NeuroArm3's FMUs there (build output) when missing."""
+    if not all(p.is_file() for p in FMUS):
+        from robopid.fmu.builder import build_robot_fmus
+
+        build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=ROOT / "fmus")
+    assert all(p.is_file() for p in FMUS)
 
 _CHILD = textwrap.dedent(
     """

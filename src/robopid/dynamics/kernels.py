@@ -712,8 +712,7 @@ def plant_outputs(P, state, inputs, viscous, coulomb, coulomb_velocity, out):
             tau[k] -= viscous[k] * state[n + k] + coulomb[k] * math.tanh(state[n + k] / coulomb_velocity)
     acc = np.empty(n)
     forward_dynamics_into(P, state[:n], state[n:], tau, ws, acc)
-    E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3 = ws
-    kinematics_into(P, state[:n], E, W, O, C, J, T, work)
+    O = ws[2]  # joint points at this state, computed by forward_dynamics_into
     ok = True
     for k in range(n):
         out[k] = state[k]
@@ -746,8 +745,7 @@ def plant_step(P, state, inputs, viscous, coulomb, coulomb_velocity, duration_s,
     for k in range(n):
         state[k] = x[k]
         state[n + k] = v[k]
-    E, W, O, C, J, T, work, A, L, Qg, h, rhs, Wp, S, Td, scratch, v3 = ws
-    kinematics_into(P, x, E, W, O, C, J, T, work)
+    O = ws[2]  # joint points at the end state: rk4_into's last stage evaluated the dynamics there
     for k in range(n):
         out[k] = x[k]
         out[n + k] = v[k]

@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import (POSITION_BOUND, FmuParameterError, TableSlave, fatal_error, fmi_call)
+from .slave_base import (POSITION_BOUND, FmuParameterError, ArrayIOSlave, fmi_call)
 from .variables import MODES, controller_variables
 
 _INF = math.inf
@@ -45,7 +45,7 @@ _INF = math.inf
 _INPUT_SLOT = {"q": 0, "qd": 1, "q_ref": 2}
 
 
-class ControllerSlave(TableSlave):
+class ControllerSlave(ArrayIOSlave):
     """The controller FMU (see docs/fmus.md for its variables)."""
 
     kind = "controller"
@@ -121,46 +121,9 @@ class ControllerSlave(TableSlave):
 
         return getter, setter
 
-    def set_real(self, vrs, values):
-        """fmi2SetReal: inputs go straight into the input array; any other variable through its setter.
-
-        A value that is not finite or exceeds ``input_bound`` is refused (see refuse_input).
-        """
-        slot = self._input_slot
-        x = self._x
-        hi = POSITION_BOUND
-        lo = -hi
-        try:
-            for vr, value in zip(vrs, values):
-                k = slot[vr]
-                if lo <= value <= hi:
-                    x[k] = value
-                else:
-                    self.refuse_input(vr, value)
-            if self._refused:  # a valid value replaces an earlier refused one
-                for vr, value in zip(vrs, values):
-                    if -POSITION_BOUND <= value <= POSITION_BOUND:
-                        self._refused.pop(vr, None)
-        except KeyError:  # not only inputs: the generic way (setters, type checks) for all of them
-            super().set_real(vrs, values)
-        except Exception as exc:  # pragma: no cover - pythonfmu passes floats
-            raise fatal_error(self, "fmi2SetReal", exc) from None
-        self._stale = True
-
-    def get_real(self, vrs):
-        """fmi2GetReal: outputs from the list refreshed once per change; any other variable by its getter."""
-        slot = self._output_slot
-        try:
-            ks = [slot[vr] for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)
-        if self._stale:
-            try:
-                self._refresh()
-            except Exception as exc:
-                raise fatal_error(self, "fmi2GetReal", exc) from None
-        y = self._y
-        return [y[k] for k in ks]
+    # fmi2SetReal/GetReal fast path: ArrayIOSlave on these arrays
+    _fast_inputs = property(lambda self: self._x)
+    _fast_outputs = property(lambda self: self._y)
 
     # -- outputs and calculated parameters ------------------------------------------------------
     def output_getter(self, var):

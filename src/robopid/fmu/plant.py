@@ -22,7 +22,7 @@ import math
 
 from .robot_json import joint_summary
 from .slave_base import (OPTIONAL_REQUIREMENTS, POSITION_BOUND, TORQUE_BOUND, VELOCITY_BOUND,
-                         FmuCallError, FmuParameterError, TableSlave, fatal_error, fmi_call,
+                         FmuCallError, FmuParameterError, ArrayIOSlave, fmi_call,
                          missing_requirements)
 from .variables import INTEGRATORS, plant_variables
 
@@ -35,7 +35,7 @@ assert POSITION_BOUND == VELOCITY_BOUND  # one check over [q, qd] in do_step
 _OUTPUT_GROUPS = ("q", "qd", "qdd")
 
 
-class PlantSlave(TableSlave):
+class PlantSlave(ArrayIOSlave):
     """The plant FMU (see docs/fmus.md for its variables).
 
     Per-step data lives in numpy arrays: the state ``[q, qd]``, the inputs ``[tau, tau_dist]``
@@ -112,46 +112,9 @@ class PlantSlave(TableSlave):
         return super()._accessors(var)
 
     # -- fast path for the per-step calls ------------------------------------------------------
-    def set_real(self, vrs, values):
-        """fmi2SetReal: tau/tau_dist straight into the input array; anything else by its setter.
-
-        A value that is not finite or exceeds ``input_bound`` is refused (see refuse_input).
-        """
-        slot = self._input_slot
-        inputs = self._inputs
-        hi = TORQUE_BOUND
-        lo = -hi
-        try:
-            for vr, value in zip(vrs, values):
-                k = slot[vr]
-                if lo <= value <= hi:
-                    inputs[k] = value
-                else:
-                    self.refuse_input(vr, value)
-            if self._refused:  # a valid value replaces an earlier refused one
-                for vr, value in zip(vrs, values):
-                    if -TORQUE_BOUND <= value <= TORQUE_BOUND:
-                        self._refused.pop(vr, None)
-        except KeyError:
-            super().set_real(vrs, values)
-        except Exception as exc:  # pragma: no cover - pythonfmu passes floats
-            raise fatal_error(self, "fmi2SetReal", exc) from None
-        self._stale = True
-
-    def get_real(self, vrs):
-        """fmi2GetReal: outputs from the list refreshed once per change; anything else by its getter."""
-        slot = self._output_slot
-        try:
-            ks = [slot[vr] for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)
-        if self._stale:
-            try:
-                self._refresh()
-            except Exception as exc:
-                raise fatal_error(self, "fmi2GetReal", exc) from None
-        out = self._out_list
-        return [out[k] for k in ks]
+    # fmi2SetReal/GetReal fast path: ArrayIOSlave on these arrays
+    _fast_inputs = property(lambda self: self._inputs)
+    _fast_outputs = property(lambda self: self._out_list)
 
     # -- outputs -------------------------------------------------------------------------------
     def output_getter(self, var):

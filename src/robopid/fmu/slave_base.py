@@ -475,3 +475,54 @@ class TableSlave(Fmi2Slave):
             return json.loads(bytes(state).decode("utf-8"))
         except Exception as exc:
             return {"unreadable": f"{type(exc).__name__}: {exc}"}
+
+
+class ArrayIOSlave(TableSlave):
+    """A TableSlave whose per-step Real inputs and outputs live in arrays (the fast path).
+
+    fmi2SetReal of inputs writes straight into ``_fast_inputs`` (index ``_input_slot[vr]``),
+    refusing values outside ±``input_bound`` (see :meth:`refuse_input`); fmi2GetReal of outputs
+    reads ``_fast_outputs`` (a list, index ``_output_slot[vr]``), refreshed by ``_refresh()``
+    once per change. A call that touches any other variable takes the generic path.
+    Subclasses set ``_input_slot``, ``_output_slot`` and provide the two properties and
+    ``_refresh``.
+    """
+
+    _input_slot: dict = {}
+    _output_slot: dict = {}
+
+    def set_real(self, vrs, values):
+        slot = self._input_slot
+        inputs = self._fast_inputs
+        hi = self.input_bound
+        lo = -hi
+        try:
+            for vr, value in zip(vrs, values):
+                k = slot[vr]
+                if lo <= value <= hi:
+                    inputs[k] = value
+                else:
+                    self.refuse_input(vr, value)
+            if self._refused:  # a valid value replaces an earlier refused one
+                for vr, value in zip(vrs, values):
+                    if lo <= value <= hi:
+                        self._refused.pop(vr, None)
+        except KeyError:  # not only inputs: the generic way (setters, type checks) for all of them
+            super().set_real(vrs, values)
+        except Exception as exc:  # pragma: no cover - pythonfmu passes floats
+            raise fatal_error(self, "fmi2SetReal", exc) from None
+        self._stale = True
+
+    def get_real(self, vrs):
+        slot = self._output_slot
+        try:
+            ks = [slot[vr] for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)
+        if self._stale:
+            try:
+                self._refresh()
+            except Exception as exc:
+                raise fatal_error(self, "fmi2GetReal", exc) from None
+        out = self._fast_outputs
+        return [out[k] for k in ks]

@@ -1597,7 +1597,8 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
             if progress:
                 from tqdm import tqdm
 
-                step_bar = tqdm(total=1, desc=f"  {label}", unit="step", leave=False)
+                step_bar = tqdm(total=1, desc=f"  {label}", unit="step", leave=False,
+                                disable=not sys.stderr.isatty())  # per-step bar only on a terminal
 
                 def callback(k, n, _b=step_bar):
                     _b.total = n

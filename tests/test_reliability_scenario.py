@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from toy_fmus import declare_no_feedthrough, toy_controller_source
 
 from robopid.scenario import EXIT_INTERRUPTED, ScenarioError, parse_scenario, run_scenario
 
@@ -76,54 +77,7 @@ class RelPlant(Fmi2Slave):
         return True
 '''
 
-TOY_CONTROLLER = '''
-from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
-
-
-class RelController(Fmi2Slave):
-    """PD: tau = (q_ref - q)/lambda^2 - 2 qd/lambda."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.v = {"q": 0.0, "qd": 0.0, "q_ref": 0.0, "lambda": 0.5}
-        C, V = Fmi2Causality, Fmi2Variability
-        for name in ("q", "qd", "q_ref"):
-            self.register_variable(Real(f"{name}[1]", causality=C.input, variability=V.continuous,
-                                        getter=self._getter(name), setter=self._setter(name)))
-        self.register_variable(Real("lambda", causality=C.parameter, variability=V.fixed,
-                                    getter=self._getter("lambda"), setter=self._setter("lambda")))
-        self.register_variable(Real("tau[1]", causality=C.output, variability=V.continuous, getter=self._tau))
-
-    def _tau(self):
-        lam = self.v["lambda"]
-        return (self.v["q_ref"] - self.v["q"]) / lam ** 2 - 2.0 * self.v["qd"] / lam
-
-    def _getter(self, name):
-        return lambda: self.v[name]
-
-    def _setter(self, name):
-        def set_(value):
-            self.v[name] = value
-        return set_
-
-    def do_step(self, current_time, step_size):
-        return True
-'''
-
-
-def _declare_no_feedthrough(fmu: Path) -> None:
-    """The plant's q, qd do not depend on tau directly (pythonfmu lists no dependencies = all inputs)."""
-    with zipfile.ZipFile(fmu) as zf:
-        items = {n: zf.read(n) for n in zf.namelist()}
-    xml = items["modelDescription.xml"].decode()
-    import re
-
-    xml = re.sub(r'(<Outputs>.*?</Outputs>)', lambda m: m.group(1).replace('"/>', '" dependencies=""/>'), xml,
-                 flags=re.S)
-    items["modelDescription.xml"] = xml.encode()
-    with zipfile.ZipFile(fmu, "w") as zf:
-        for name, data in items.items():
-            zf.writestr(name, data)
+TOY_CONTROLLER = toy_controller_source("RelController")
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +90,7 @@ def toy(tmp_path_factory):
         script = root / f"{name}.py"
         script.write_text(src)
         pythonfmu.FmuBuilder.build_FMU(script, dest=out)
-    _declare_no_feedthrough(out / "RelPlant.fmu")
+    declare_no_feedthrough(out / "RelPlant.fmu")
     assert zipfile.ZipFile(out / "RelPlant.fmu").read("modelDescription.xml").decode().count('dependencies=""') == 2
     return out
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from toy_fmus import declare_no_feedthrough, toy_controller_source
 
 from robopid.errors import RobopidError
 from robopid.scenario import ScenarioError, load_scenario, parse_scenario, resolve_scenario
@@ -475,51 +476,7 @@ class ToyPlant(Fmi2Slave):
         return True
 '''
 
-TOY_CONTROLLER = '''
-from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
-
-
-class ToyController(Fmi2Slave):
-    """PD with a critically damped double pole at -1/lambda: tau = (q_ref - q)/lambda^2 - 2 qd/lambda."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.v = {"q": 0.0, "qd": 0.0, "q_ref": 0.0, "lambda": 0.5}
-        C, V = Fmi2Causality, Fmi2Variability
-        for name in ("q", "qd", "q_ref"):
-            self.register_variable(Real(f"{name}[1]", causality=C.input, variability=V.continuous,
-                                        getter=self._getter(name), setter=self._setter(name)))
-        self.register_variable(Real("lambda", causality=C.parameter, variability=V.fixed,
-                                    getter=self._getter("lambda"), setter=self._setter("lambda")))
-        self.register_variable(Real("tau[1]", causality=C.output, variability=V.continuous, getter=self._tau))
-
-    def _tau(self):
-        lam = self.v["lambda"]
-        return (self.v["q_ref"] - self.v["q"]) / lam ** 2 - 2.0 * self.v["qd"] / lam
-
-    def _getter(self, name):
-        return lambda: self.v[name]
-
-    def _setter(self, name):
-        def set_(value):
-            self.v[name] = value
-        return set_
-
-    def do_step(self, current_time, step_size):
-        return True
-'''
-
-
-def _declare_no_feedthrough(fmu: Path) -> None:
-    """pythonfmu lists outputs without dependencies (= all inputs); the plant's q, qd have none."""
-    with zipfile.ZipFile(fmu) as zf:
-        items = {n: zf.read(n) for n in zf.namelist()}
-    xml = items["modelDescription.xml"].decode()
-    items["modelDescription.xml"] = xml.replace('"/>\n\t\t</Outputs>', '" dependencies=""/>\n\t\t</Outputs>').replace(
-        '<Unknown index="3"/>', '<Unknown index="3" dependencies=""/>').encode()
-    with zipfile.ZipFile(fmu, "w") as zf:
-        for name, data in items.items():
-            zf.writestr(name, data)
+TOY_CONTROLLER = toy_controller_source("ToyController")
 
 
 @pytest.fixture(scope="module")
@@ -532,7 +489,7 @@ def toy_fmus(tmp_path_factory):
         script = root / f"{name}.py"
         script.write_text(src)
         pythonfmu.FmuBuilder.build_FMU(script, dest=out)
-    _declare_no_feedthrough(out / "ToyPlant.fmu")
+    declare_no_feedthrough(out / "ToyPlant.fmu")
     xml = zipfile.ZipFile(out / "ToyPlant.fmu").read("modelDescription.xml").decode()
     assert xml.count('dependencies=""') == 2
     return out

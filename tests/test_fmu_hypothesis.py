@@ -166,12 +166,9 @@ def _run(case, *args, timeout=600):
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    from robopid.fmu.builder import build_robot_fmus
-
-    out = tmp_path_factory.mktemp("fmus")
-    plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=out)
-    return {"plant": str(plant), "controller": str(controller)}
+def fmus(neuroarm3_fmus):
+    """The session's NeuroArm3 FMUs (tests/conftest.py), as strings for the subprocess cases."""
+    return {"plant": str(neuroarm3_fmus["plant"]), "controller": str(neuroarm3_fmus["controller"])}
 
 
 @pytest.mark.parametrize("kind", ["plant", "controller"])

@@ -167,38 +167,33 @@ def _check_system(system: System, descriptions: Mapping[str, FmuDescription], re
                         "expected an input, a parameter or initial 'exact'/'approx')"
                     )
     problems += check_connections(system.connections, descriptions)
-    for target, signal in system.stimulus_list():
-        label = f"stimulus on {target!r}"
-        if not isinstance(signal, Signal):
-            problems.append(f"{label}: expected a Signal, got {type(signal).__name__}")
+    def lookup(name, label, split_label):
+        """The variable ``name`` names, or None after adding the problem to ``problems``."""
         try:
-            comp, var_name = split_name(target)
+            comp, var_name = split_name(name)
         except ValueError as exc:
-            problems.append(f"{label}: {exc}")
-            continue
+            problems.append(f"{split_label}: {exc}")
+            return None
         desc = descriptions.get(comp)
         var = desc.variables.get(var_name) if desc else None
         if desc is None:
             problems.append(f"{label}: unknown component '{comp}'")
         elif var is None:
             problems.append(f"{label}: component '{comp}' has no variable '{var_name}'")
-        elif var.causality != "input" or var.type not in SUPPORTED_TYPES:
+        return var
+
+    for target, signal in system.stimulus_list():
+        label = f"stimulus on {target!r}"
+        if not isinstance(signal, Signal):
+            problems.append(f"{label}: expected a Signal, got {type(signal).__name__}")
+        var = lookup(target, label, label)
+        if var is not None and (var.causality != "input" or var.type not in SUPPORTED_TYPES):
             problems.append(
                 f"{label}: must be an input of type {', '.join(SUPPORTED_TYPES)}, is a {var.type} {var.causality}"
             )
     for name in record:
-        try:
-            comp, var_name = split_name(name)
-        except ValueError as exc:
-            problems.append(f"recorded name: {exc}")
-            continue
-        desc = descriptions.get(comp)
-        var = desc.variables.get(var_name) if desc else None
-        if desc is None:
-            problems.append(f"recorded {name!r}: unknown component '{comp}'")
-        elif var is None:
-            problems.append(f"recorded {name!r}: component '{comp}' has no variable '{var_name}'")
-        elif var.type not in _GET_FUNCTION:
+        var = lookup(name, f"recorded {name!r}", "recorded name")
+        if var is not None and var.type not in _GET_FUNCTION:
             problems.append(f"recorded {name!r}: type {var.type} cannot be recorded (Real, Integer, Boolean only)")
     if len(set(record)) != len(record):
         problems.append(f"recorded names repeat: {sorted({n for n in record if list(record).count(n) > 1})}")

@@ -4,6 +4,7 @@
     python build_fmus.py                                  # every built-in robot
     python build_fmus.py --robot arm.urdf --name MyArm [--tip tool0] [--out DIR]
     python build_fmus.py --robot arm.urdf --name MyArm --engines pinocchio,mujoco
+    python build_fmus.py --status-shim off                # pythonfmu's binary as is
 
 Writes <Name>Plant.fmu and <Name>Controller.fmu per robot and prints one line per FMU; the
 default set adds the NeuroArm-3 plants on Pinocchio and MuJoCo (NeuroArm3PinocchioPlant.fmu,
@@ -32,6 +33,9 @@ def main(argv=None) -> int:
     parser.add_argument("--engines", default=None,
                         help="engine plants to build too: comma-separated pinocchio, mujoco, or none "
                              "(default: none with --robot, both for the built-in NeuroArm-3)")
+    parser.add_argument("--status-shim", choices=("auto", "on", "off"), default="auto",
+                        help="wrap pythonfmu's Linux binary in the status shim so refused calls return "
+                             "fmi2Error (needs a C compiler; auto: when one is found, default)")
     parser.add_argument("--docs", action="store_true",
                         help="regenerate the variable tables in docs/fmus.md and exit")
     args = parser.parse_args(argv)
@@ -55,9 +59,9 @@ def main(argv=None) -> int:
     try:
         if args.robot:
             build_robot_fmus(args.robot, args.name, tip=args.tip, dest_dir=args.out, progress=print,
-                             engines=engines)
+                             engines=engines, status_shim=args.status_shim)
         else:
-            build_builtin_fmus(args.out, progress=print, engines=engines)
+            build_builtin_fmus(args.out, progress=print, engines=engines, status_shim=args.status_shim)
     except RobopidError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

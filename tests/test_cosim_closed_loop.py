@@ -358,10 +358,10 @@ def test_unit_mismatch_is_accepted_with_an_explicit_gain(neuroarm3_fmus):
 
 
 def test_plant_failing_mid_run_leaves_the_rows_up_to_the_failure(neuroarm3_fmus, simulate_isolated, tmp_path):
-    """A 1e308 N.m disturbance from t = 50 ms: the plant refuses it (or its state becomes
-    non-finite) and its ``fmi2DoStep`` from t = 0.05 s fails. The error names the FMU, the call, the time and carries
+    """A 1e308 N.m disturbance from t = 50 ms: the plant refuses it at ``fmi2SetReal`` with
+    ``fmi2Error`` (status shim; the value is not stored). The error names the FMU, the call, the time and carries
     the FMU's own log message; its partial results, written with `write_results_csv`, hold the
-    rows t = 0 … 0.05 s (the last one with the inputs of the failed step)."""
+    complete rows t = 0 … 0.049 s (a row is recorded once all inputs at its time are set)."""
     system = _robot_system(neuroarm3_fmus, 0.5)
     stimuli = dict(system.stimulus_list())
     stimuli["plant.tau_dist[1]"] = Step(time_s=0.05, before=0.0, after=1e308)
@@ -372,14 +372,14 @@ def test_plant_failing_mid_run_leaves_the_rows_up_to_the_failure(neuroarm3_fmus,
     err = info.value
     assert type(err).__name__ == "IsolatedRunError", err
     assert err.kind == "CosimError"
-    assert (err.component, err.function) == ("plant", "fmi2DoStep")
+    assert (err.component, err.function) == ("plant", "fmi2SetReal")
     assert err.time_s == pytest.approx(0.05, abs=1e-12)
     assert "plant" in err.message and "1e+308" in err.message   # the FMU's own log names the value
     path = tmp_path / "results.csv"
     write_results_csv(path, {"failed": err.partial_results})
     rows = read_results_csv(path)["failed"]
-    np.testing.assert_allclose(rows.time, np.arange(51) * 1e-3, rtol=0, atol=1e-12)
-    assert np.all(rows["plant.tau_dist[1]"][:-1] == 0.0) and rows["plant.tau_dist[1]"][-1] == 1e308
+    np.testing.assert_allclose(rows.time, np.arange(50) * 1e-3, rtol=0, atol=1e-12)
+    assert np.all(rows["plant.tau_dist[1]"] == 0.0)
     for name in Q_NAMES:   # rows before the failure are the normal loop, finite and near q0
         assert np.all(np.isfinite(rows[name]))
         np.testing.assert_allclose(rows[name], rows[name][0], atol=1e-3)
@@ -416,14 +416,14 @@ def test_scenario_run_with_a_failing_fmu_reports_it_and_keeps_the_rows(neuroarm3
     report = run_scenario(path, tmp_path / "out", progress=False)
     assert report.exit_code == 1 and list(report.failures) == ["nominal"]
     message = report.failures["nominal"]
-    for text in ("CosimError", "t = 0.05 s", "'plant'", "fmi2DoStep", "1e+308"):
+    for text in ("CosimError", "t = 0.05 s", "'plant'", "fmi2SetReal", "1e+308"):
         assert text in message, text
     assert "FAILED" in report.summary_md.read_text()
     partial = getattr(report, "partial_csv", None)
     assert partial is not None and Path(partial).is_file(), "no file with the rows up to the failure"
     rows = read_results_csv(partial)["nominal"]
-    np.testing.assert_allclose(rows.time, np.arange(51) * 1e-3, rtol=0, atol=1e-12)
-    assert rows["plant.tau_dist[1]"][-1] == 1e308 and np.all(rows["plant.tau_dist[1]"][:-1] == 0.0)
+    np.testing.assert_allclose(rows.time, np.arange(50) * 1e-3, rtol=0, atol=1e-12)  # the complete rows
+    assert np.all(rows["plant.tau_dist[1]"] == 0.0)
 
 
 # --- 5. a third-party FMU in the loop: first-order-lag actuator ----------------------------------

@@ -1,8 +1,9 @@
 """Property-based tests of the built FMUs (hypothesis): random parameters, inputs and call sequences.
 
-Property: no call crashes the process or returns fmi2Error/fmi2Fatal for valid parameters, and
-no call returns a non-finite output with fmi2OK; a discarded doStep leaves the outputs as they
-were. Inputs are random floats over the whole double range, 10 % of them non-finite; steps
+Property: no call crashes the process or returns fmi2Fatal for valid parameters; fmi2Error comes
+exactly from refused calls (an input set to a non-finite or out-of-bound value, a doStep before
+initialization or with a bad h; the FMUs carry the status shim); no call returns a non-finite
+output with fmi2OK; a discarded doStep leaves the outputs as they were. Inputs are random floats over the whole double range, 10 % of them non-finite; steps
 include 0, tiny, huge and non-finite sizes; sequences mix calls before and after initialization
 and FMU-state snapshots/restores.
 
@@ -26,7 +27,9 @@ HERE = Path(__file__).resolve().parent
 SRC = HERE.parent / "src"
 #: Examples per FMU (keeps the file well under 60 s on the shared machine).
 MAX_EXAMPLES = 300
-OK, DISCARD = 0, 2
+OK, DISCARD, ERROR = 0, 2, 3
+#: Largest accepted |input| (docs/reliability.md): torques of the plant, q/qd/q_ref of the controller.
+INPUT_BOUND = {"plant": 1e9, "controller": 1e6}
 
 
 def _case_hypothesis(path, kind, max_examples):
@@ -106,14 +109,17 @@ def _case_hypothesis(path, kind, max_examples):
             for o in ops:
                 if o[0] == "set":
                     names, values = zip(*o[1])
-                    assert host.set_many(list(names), list(values)) == OK, host.log[-3:]
+                    bound = INPUT_BOUND[kind]
+                    refused = any(not (-bound <= v <= bound) for v in values)
+                    status = host.set_many(list(names), list(values))
+                    assert status == (ERROR if refused else OK), (status, values, host.log[-3:])
                     stats["calls"] += 1
+                    stats["status"][status] = stats["status"].get(status, 0) + 1
                 elif o[0] == "step":
                     before_step = check_get("before step")
                     status = run("DoStep", t, o[1], 1)
-                    assert status in (OK, DISCARD), (status, host.log[-3:])
-                    if not initialized or not (0.0 <= o[1] < math.inf):
-                        assert status == DISCARD
+                    wrong_call = not initialized or not (0.0 <= o[1] < math.inf)
+                    assert status == ERROR if wrong_call else status in (OK, DISCARD), (status, host.log[-3:])
                     after_step = check_get("after step")
                     if status == DISCARD and kind == "plant":  # state (q, qd, ee) unchanged
                         keep = [i for i, name in enumerate(outputs) if not name.startswith("qdd")]
@@ -176,5 +182,6 @@ def test_random_parameters_inputs_and_sequences_never_crash_or_leak_nan(fmus, ki
     stats = _run("hypothesis", fmus[kind], kind, MAX_EXAMPLES)
     print(f"\n{kind}: {stats['examples']} hypothesis examples, {stats['calls']} FMI calls, statuses {stats['status']}")
     assert stats["examples"] == MAX_EXAMPLES
-    assert set(stats["status"]) <= {str(OK), str(DISCARD)}
+    assert set(stats["status"]) <= {str(OK), str(DISCARD), str(ERROR)}
     assert int(stats["status"].get(str(DISCARD), 0)) > 0  # the bad inputs/steps were really exercised
+    assert int(stats["status"].get(str(ERROR), 0)) > 0

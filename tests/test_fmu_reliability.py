@@ -7,12 +7,16 @@ after fmi2Fatal, which checks that freeing stays safe). The host logger formats 
 like a C host: ``libc.snprintf(buf, size, message)`` with the message as the format and no
 arguments, so an unescaped ``%s``/``%n`` would misformat or crash the process.
 
-Expected statuses follow from what pythonfmu 0.7 can return (docs/reliability.md): a refused
-parameter, a call in the wrong state or an unknown value reference -> fmi2Fatal (4); a step that
-cannot run -> fmi2Discard (2); a refused input at fmi2SetReal -> fmi2OK with an error logged,
-then fmi2Discard at the next doStep.
+Each case has two expected statuses (docs/reliability.md):
 
-``python tests/test_fmu_reliability.py FMU_DIR`` prints the markdown table of docs/reliability.md.
+* with the status shim (the FMUs ``build_fmus.py`` makes on Linux): a refused parameter, a call in
+  the wrong state, an unknown value reference or a refused input -> fmi2Error (3), the instance
+  alive; a step that can be retried -> fmi2Discard (2);
+* with pythonfmu 0.7's binary alone (``--status-shim off``): the same refusals -> fmi2Fatal (4),
+  except doStep in the wrong state / with a bad h -> fmi2Discard and a refused input at
+  fmi2SetReal -> fmi2OK with an error logged, then fmi2Discard at the next doStep.
+
+``python tests/test_fmu_reliability.py`` prints the markdown table of docs/reliability.md.
 """
 
 from __future__ import annotations
@@ -34,91 +38,91 @@ NAN, INF = math.nan, math.inf
 HOSTILE_NAME = "arm %s %n %d 100% done"
 OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 
-# -- cases: (id, ops, expected status of the last op, text the log must contain) -------------------
+# -- cases: (id, ops, (status of the last op with the shim, without it), text the log must contain) --
 # ops: ("init", {name: value}) = setup + enter + set + exit (the exit is one op);
 #      ("enter", {name: value}) = setup + enter + set; ("exit",); ("step", t, h);
 #      ("set", name, value) / ("seti", name, value); ("get", name); ("getvr", vr); ("setvr", vr, value);
 #      ("geti", name); ("garbage_state",).
 PLANT_CASES = [
-    ("mass factor negative", [("enter", {"mass_factor[2]": -1.0}), ("exit",)], FATAL, "mass_factor[2] = -1.0"),
-    ("mass factor zero", [("enter", {"mass_factor[1]": 0.0}), ("exit",)], FATAL, "mass_factor[1] = 0.0"),
-    ("mass factor nan", [("enter", {"mass_factor[3]": NAN}), ("exit",)], FATAL, "mass_factor[3] = nan"),
-    ("mass factor inf", [("enter", {"mass_factor[1]": INF}), ("exit",)], FATAL, "mass_factor[1] = inf"),
-    ("unknown integrator", [("enter", {"integrator": 7}), ("exit",)], FATAL, "integrator = 7"),
-    ("max_substep zero", [("enter", {"max_substep": 0.0}), ("exit",)], FATAL, "max_substep = 0.0"),
-    ("tolerance nan", [("enter", {"tolerance": NAN}), ("exit",)], FATAL, "tolerance = nan"),
-    ("viscous friction negative", [("enter", {"viscous_friction[1]": -0.1}), ("exit",)], FATAL,
+    ("mass factor negative", [("enter", {"mass_factor[2]": -1.0}), ("exit",)], (ERROR, FATAL), "mass_factor[2] = -1.0"),
+    ("mass factor zero", [("enter", {"mass_factor[1]": 0.0}), ("exit",)], (ERROR, FATAL), "mass_factor[1] = 0.0"),
+    ("mass factor nan", [("enter", {"mass_factor[3]": NAN}), ("exit",)], (ERROR, FATAL), "mass_factor[3] = nan"),
+    ("mass factor inf", [("enter", {"mass_factor[1]": INF}), ("exit",)], (ERROR, FATAL), "mass_factor[1] = inf"),
+    ("unknown integrator", [("enter", {"integrator": 7}), ("exit",)], (ERROR, FATAL), "integrator = 7"),
+    ("max_substep zero", [("enter", {"max_substep": 0.0}), ("exit",)], (ERROR, FATAL), "max_substep = 0.0"),
+    ("tolerance nan", [("enter", {"tolerance": NAN}), ("exit",)], (ERROR, FATAL), "tolerance = nan"),
+    ("viscous friction negative", [("enter", {"viscous_friction[1]": -0.1}), ("exit",)], (ERROR, FATAL),
      "viscous_friction[1] = -0.1"),
-    ("coulomb friction nan", [("enter", {"coulomb_friction[2]": NAN}), ("exit",)], FATAL,
+    ("coulomb friction nan", [("enter", {"coulomb_friction[2]": NAN}), ("exit",)], (ERROR, FATAL),
      "coulomb_friction[2] = nan"),
-    ("q0 nan", [("enter", {"q0[2]": NAN}), ("exit",)], FATAL, "q0[2] = nan"),
-    ("qd0 inf", [("enter", {"qd0[1]": INF}), ("exit",)], FATAL, "qd0[1] = inf"),
-    ("gravity nan", [("enter", {"gravity[3]": NAN}), ("exit",)], FATAL, "gravity[3] = nan"),
+    ("q0 nan", [("enter", {"q0[2]": NAN}), ("exit",)], (ERROR, FATAL), "q0[2] = nan"),
+    ("qd0 inf", [("enter", {"qd0[1]": INF}), ("exit",)], (ERROR, FATAL), "qd0[1] = inf"),
+    ("gravity nan", [("enter", {"gravity[3]": NAN}), ("exit",)], (ERROR, FATAL), "gravity[3] = nan"),
     ("two bad parameters, both named", [("enter", {"mass_factor[1]": -2.0, "integrator": 9}), ("exit",)],
-     FATAL, "2 invalid parameter value(s)"),
-    ("q0[4] on a 3-joint FMU (unknown value reference)", [("enter", {}), ("setvr", "next", 0.1)], FATAL,
+     (ERROR, FATAL), "2 invalid parameter value(s)"),
+    ("q0[4] on a 3-joint FMU (unknown value reference)", [("enter", {}), ("setvr", "next", 0.1)], (ERROR, FATAL),
      "unknown value reference"),
-    ("doStep before initialization", [("step", 0.0, 1e-3)], DISCARD, "before fmi2ExitInitializationMode"),
+    ("doStep before initialization", [("step", 0.0, 1e-3)], (ERROR, DISCARD), "before fmi2ExitInitializationMode"),
     ("setReal of a fixed parameter after initialization", [("init", {}), ("set", "mass_factor[1]", 2.0)],
-     FATAL, "mass_factor[1] is a fixed parameter"),
-    ("getReal of an unknown value reference", [("init", {}), ("getvr", 100000)], FATAL,
+     (ERROR, FATAL), "mass_factor[1] is a fixed parameter"),
+    ("getReal of an unknown value reference", [("init", {}), ("getvr", 100000)], (ERROR, FATAL),
      "unknown value reference 100000"),
-    ("setReal of an output", [("init", {}), ("set", "q[1]", 1.0)], FATAL, "q[1] is an output"),
-    ("getInteger of a Real", [("init", {}), ("geti", "q[1]")], FATAL, "q[1] (value reference"),
-    ("doStep with h = nan", [("init", {}), ("step", 0.0, NAN)], DISCARD, "h = nan"),
-    ("doStep with h < 0", [("init", {}), ("step", 0.0, -1e-3)], DISCARD, "h = -0.001"),
-    ("tau nan at setReal", [("init", {}), ("set", "tau[1]", NAN)], OK, "input tau[1] = nan refused"),
-    ("doStep after tau nan", [("init", {}), ("set", "tau[1]", NAN), ("step", 0.0, 1e-3)], DISCARD,
+    ("setReal of an output", [("init", {}), ("set", "q[1]", 1.0)], (ERROR, FATAL), "q[1] is an output"),
+    ("getInteger of a Real", [("init", {}), ("geti", "q[1]")], (ERROR, FATAL), "q[1] (value reference"),
+    ("doStep with h = nan", [("init", {}), ("step", 0.0, NAN)], (ERROR, DISCARD), "h = nan"),
+    ("doStep with h < 0", [("init", {}), ("step", 0.0, -1e-3)], (ERROR, DISCARD), "h = -0.001"),
+    ("tau nan at setReal", [("init", {}), ("set", "tau[1]", NAN)], (ERROR, OK), "input tau[1] = nan refused"),
+    ("doStep after tau nan", [("init", {}), ("set", "tau[1]", NAN), ("step", 0.0, 1e-3)], (DISCARD, DISCARD),
      "tau[1] = nan"),
     ("retry after tau nan replaced", [("init", {}), ("set", "tau[1]", NAN), ("step", 0.0, 1e-3),
-                                      ("set", "tau[1]", 0.1), ("step", 0.0, 1e-3)], OK, None),
-    ("tau_dist inf at doStep", [("init", {}), ("set", "tau_dist[2]", INF), ("step", 0.0, 1e-3)], DISCARD,
+                                      ("set", "tau[1]", 0.1), ("step", 0.0, 1e-3)], (OK, OK), None),
+    ("tau_dist inf at doStep", [("init", {}), ("set", "tau_dist[2]", INF), ("step", 0.0, 1e-3)], (DISCARD, DISCARD),
      "tau_dist[2] = inf"),
-    ("tau beyond the torque bound", [("init", {}), ("set", "tau[3]", 1e12), ("step", 0.0, 1e-3)], DISCARD,
+    ("tau beyond the torque bound", [("init", {}), ("set", "tau[3]", 1e12), ("step", 0.0, 1e-3)], (DISCARD, DISCARD),
      "tau[3] = 1000000000000.0"),
     ("absurd torque: blow-up in one step", [("init", {"max_substep": 1.0}), ("set", "tau[1]", 1e9),
-                                            ("set", "tau[2]", -1e9), ("step", 0.0, 1.0)], DISCARD,
+                                            ("set", "tau[2]", -1e9), ("step", 0.0, 1.0)], (DISCARD, DISCARD),
      "beyond the sane bound"),
     ("too-large RK4 step: blow-up", [("init", {"max_substep": 100.0, "qd0[1]": 50.0, "qd0[2]": 50.0}),
-                                     ("step", 0.0, 100.0)], DISCARD, "state unchanged"),
+                                     ("step", 0.0, 100.0)], (DISCARD, DISCARD), "state unchanged"),
     ("retry with a small step after blow-up", [("init", {"max_substep": 1.0}), ("set", "tau[1]", 1e9),
-                                               ("step", 0.0, 1.0), ("step", 0.0, 1e-6)], OK, None),
-    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], FATAL, "not readable"),
+                                               ("step", 0.0, 1.0), ("step", 0.0, 1e-6)], (OK, OK), None),
+    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL), "not readable"),
 ]
 
 CONTROLLER_CASES = [
-    ("lambda zero", [("enter", {"lambda": 0.0}), ("exit",)], FATAL, "lambda = 0.0"),
-    ("lambda negative", [("enter", {"lambda": -0.5}), ("exit",)], FATAL, "lambda = -0.5"),
-    ("lambda nan", [("enter", {"lambda": NAN}), ("exit",)], FATAL, "lambda = nan"),
-    ("nominal mass factor zero", [("enter", {"nominal_mass_factor[2]": 0.0}), ("exit",)], FATAL,
+    ("lambda zero", [("enter", {"lambda": 0.0}), ("exit",)], (ERROR, FATAL), "lambda = 0.0"),
+    ("lambda negative", [("enter", {"lambda": -0.5}), ("exit",)], (ERROR, FATAL), "lambda = -0.5"),
+    ("lambda nan", [("enter", {"lambda": NAN}), ("exit",)], (ERROR, FATAL), "lambda = nan"),
+    ("nominal mass factor zero", [("enter", {"nominal_mass_factor[2]": 0.0}), ("exit",)], (ERROR, FATAL),
      "nominal_mass_factor[2] = 0.0"),
-    ("nominal mass factor negative", [("enter", {"nominal_mass_factor[1]": -1.0}), ("exit",)], FATAL,
+    ("nominal mass factor negative", [("enter", {"nominal_mass_factor[1]": -1.0}), ("exit",)], (ERROR, FATAL),
      "nominal_mass_factor[1] = -1.0"),
-    ("nominal mass factor inf", [("enter", {"nominal_mass_factor[3]": INF}), ("exit",)], FATAL,
+    ("nominal mass factor inf", [("enter", {"nominal_mass_factor[3]": INF}), ("exit",)], (ERROR, FATAL),
      "nominal_mass_factor[3] = inf"),
-    ("torque limit negative", [("enter", {"tau_max[1]": -1.0}), ("exit",)], FATAL, "tau_max[1] = -1.0"),
-    ("torque limit nan", [("enter", {"tau_max[2]": NAN}), ("exit",)], FATAL, "tau_max[2] = nan"),
-    ("sample time negative", [("enter", {"sample_time": -1e-3}), ("exit",)], FATAL, "sample_time = -0.001"),
-    ("unknown mode", [("enter", {"mode": 3}), ("exit",)], FATAL, "mode = 3"),
-    ("q[4] on a 3-joint FMU (unknown value reference)", [("enter", {}), ("setvr", "next", 0.1)], FATAL,
+    ("torque limit negative", [("enter", {"tau_max[1]": -1.0}), ("exit",)], (ERROR, FATAL), "tau_max[1] = -1.0"),
+    ("torque limit nan", [("enter", {"tau_max[2]": NAN}), ("exit",)], (ERROR, FATAL), "tau_max[2] = nan"),
+    ("sample time negative", [("enter", {"sample_time": -1e-3}), ("exit",)], (ERROR, FATAL), "sample_time = -0.001"),
+    ("unknown mode", [("enter", {"mode": 3}), ("exit",)], (ERROR, FATAL), "mode = 3"),
+    ("q[4] on a 3-joint FMU (unknown value reference)", [("enter", {}), ("setvr", "next", 0.1)], (ERROR, FATAL),
      "unknown value reference"),
-    ("doStep before initialization", [("step", 0.0, 1e-3)], DISCARD, "before fmi2ExitInitializationMode"),
-    ("setReal of a fixed parameter after initialization", [("init", {}), ("set", "lambda", 0.2)], FATAL,
+    ("doStep before initialization", [("step", 0.0, 1e-3)], (ERROR, DISCARD), "before fmi2ExitInitializationMode"),
+    ("setReal of a fixed parameter after initialization", [("init", {}), ("set", "lambda", 0.2)], (ERROR, FATAL),
      "lambda is a fixed parameter"),
-    ("getReal of an unknown value reference", [("init", {}), ("getvr", 100000)], FATAL,
+    ("getReal of an unknown value reference", [("init", {}), ("getvr", 100000)], (ERROR, FATAL),
      "unknown value reference 100000"),
-    ("setReal of a calculated parameter", [("init", {}), ("set", "kp", 1.0)], FATAL,
+    ("setReal of a calculated parameter", [("init", {}), ("set", "kp", 1.0)], (ERROR, FATAL),
      "kp is a calculatedParameter"),
-    ("doStep with h = inf", [("init", {}), ("step", 0.0, INF)], DISCARD, "h = inf"),
-    ("q nan at setReal", [("init", {}), ("set", "q[1]", NAN)], OK, "input q[1] = nan refused"),
+    ("doStep with h = inf", [("init", {}), ("step", 0.0, INF)], (ERROR, DISCARD), "h = inf"),
+    ("q nan at setReal", [("init", {}), ("set", "q[1]", NAN)], (ERROR, OK), "input q[1] = nan refused"),
     ("getReal tau after q nan: finite, previous input", [("init", {}), ("set", "q[1]", NAN), ("get", "tau[1]")],
-     OK, None),
-    ("doStep after qd inf", [("init", {}), ("set", "qd[2]", INF), ("step", 0.0, 1e-3)], DISCARD, "qd[2] = inf"),
-    ("q_ref beyond the bound", [("init", {}), ("set", "q_ref[3]", 1e300), ("step", 0.0, 1e-3)], DISCARD,
+     (OK, OK), None),
+    ("doStep after qd inf", [("init", {}), ("set", "qd[2]", INF), ("step", 0.0, 1e-3)], (DISCARD, DISCARD), "qd[2] = inf"),
+    ("q_ref beyond the bound", [("init", {}), ("set", "q_ref[3]", 1e300), ("step", 0.0, 1e-3)], (DISCARD, DISCARD),
      "q_ref[3] = 1e+300"),
     ("retry after q nan replaced", [("init", {}), ("set", "q[1]", NAN), ("step", 0.0, 1e-3),
-                                    ("set", "q[1]", 0.2), ("step", 0.0, 1e-3)], OK, None),
-    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], FATAL, "not readable"),
+                                    ("set", "q[1]", 0.2), ("step", 0.0, 1e-3)], (OK, OK), None),
+    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL), "not readable"),
 ]
 
 
@@ -291,13 +295,33 @@ def fmus(neuroarm3_fmus):
 
 
 @pytest.fixture(scope="module")
-def outcomes(fmus):
-    """{kind: {case id: result}} from one subprocess per FMU."""
+def plain_fmus(tmp_path_factory):
+    """NeuroArm3 FMUs with pythonfmu's binary alone (``status_shim="off"``)."""
+    from robopid.fmu.builder import build_robot_fmus
+
+    plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=tmp_path_factory.mktemp("plain"),
+                                         status_shim="off")
+    return {"plant": str(plant), "controller": str(controller)}
+
+
+def _outcomes(fmus):
     out = {}
     for kind, cases in (("plant", PLANT_CASES), ("controller", CONTROLLER_CASES)):
         results = _run("cases", fmus[kind], _jsonable(cases))
         out[kind] = {r["id"]: r for r in results}
     return out
+
+
+@pytest.fixture(scope="module")
+def outcomes(fmus):
+    """{kind: {case id: result}} from one subprocess per FMU (FMUs with the status shim)."""
+    return _outcomes(fmus)
+
+
+@pytest.fixture(scope="module")
+def plain_outcomes(plain_fmus):
+    """The same cases against the FMUs without the shim."""
+    return _outcomes(plain_fmus)
 
 
 def _jsonable(cases):
@@ -307,10 +331,7 @@ def _jsonable(cases):
 ALL_CASES = [("plant",) + c for c in PLANT_CASES] + [("controller",) + c for c in CONTROLLER_CASES]
 
 
-@pytest.mark.parametrize("kind, case_id, ops, expected, text", ALL_CASES,
-                         ids=[f"{c[0]}: {c[1]}" for c in ALL_CASES])
-def test_bad_input_is_answered_with_the_status_and_a_named_message(outcomes, kind, case_id, ops, expected, text):
-    result = outcomes[kind][case_id]
+def _check_case(result, ops, expected, text):
     assert result["statuses"][-1] == expected, result
     assert len(result["statuses"]) == len(ops)  # nothing stopped early (a fatal only at the end)
     if text is not None:
@@ -319,11 +340,37 @@ def test_bad_input_is_answered_with_the_status_and_a_named_message(outcomes, kin
         assert any(status == ERROR for status, _, _ in result["log"])
 
 
+@pytest.mark.parametrize("kind, case_id, ops, expected, text", ALL_CASES,
+                         ids=[f"{c[0]}: {c[1]}" for c in ALL_CASES])
+def test_bad_input_is_answered_with_the_status_and_a_named_message(outcomes, kind, case_id, ops, expected, text):
+    _check_case(outcomes[kind][case_id], ops, expected[0], text)
+
+
+@pytest.mark.parametrize("kind, case_id, ops, expected, text", ALL_CASES,
+                         ids=[f"{c[0]}: {c[1]}" for c in ALL_CASES])
+def test_without_the_shim_the_answers_are_pythonfmus_own(plain_outcomes, kind, case_id, ops, expected, text):
+    _check_case(plain_outcomes[kind][case_id], ops, expected[1], text)
+
+
+def test_the_shim_is_what_changes_the_status(outcomes, plain_outcomes):
+    """Same cases, same messages: only the status differs, and only where a refusal was logged."""
+    changed = 0
+    for kind in ("plant", "controller"):
+        for case_id, with_shim in outcomes[kind].items():
+            plain = plain_outcomes[kind][case_id]
+            if with_shim["statuses"][-1] != plain["statuses"][-1]:
+                changed += 1
+                assert with_shim["statuses"][-1] == ERROR
+                assert any(s == ERROR for s, _, _ in with_shim["log"])  # the error the status comes from
+    assert changed == sum(1 for c in ALL_CASES if c[3][0] != c[3][1]) >= 30
+
+
 @pytest.mark.parametrize("kind", ["plant", "controller"])
-def test_every_message_survives_a_c_format_logger(outcomes, kind):
+@pytest.mark.parametrize("which", ["shim", "plain"])
+def test_every_message_survives_a_c_format_logger(outcomes, plain_outcomes, kind, which):
     """Each message, formatted by snprintf as the format string, reads as intended (one '%')."""
     seen_hostile = 0
-    for result in outcomes[kind].values():
+    for result in (outcomes if which == "shim" else plain_outcomes)[kind].values():
         for _, raw, formatted in result["log"]:
             assert formatted == raw.replace("%%", "%"), (raw, formatted)
             if result["name"] == HOSTILE_NAME and formatted.startswith(HOSTILE_NAME + ":"):
@@ -331,8 +378,11 @@ def test_every_message_survives_a_c_format_logger(outcomes, kind):
     assert seen_hostile >= 5  # the instance name with %s %n %d reached the host intact
 
 
-def test_refused_input_keeps_the_outputs_finite_and_the_previous_value(outcomes):
+def test_refused_input_keeps_the_outputs_finite_and_the_previous_value(outcomes, plain_outcomes):
     result = outcomes["controller"]["getReal tau after q nan: finite, previous input"]
+    assert result["statuses"] == [OK, ERROR, OK]  # the refusal is the fmi2SetReal's fmi2Error
+    assert math.isfinite(result["values"][0])
+    result = plain_outcomes["controller"]["getReal tau after q nan: finite, previous input"]
     assert result["statuses"] == [OK, OK, OK]
     assert math.isfinite(result["values"][0])
 
@@ -366,8 +416,9 @@ def test_requirement_failure_escapes_percent_for_the_host(monkeypatch, tmp_path)
     assert "100%% missing" in str(info.value)  # the wrapper hands repr(exc) to the host as a format
 
 
-def _markdown(outcomes):
-    rows = ["| component | case | call | status | message excerpt |", "|---|---|---|---|---|"]
+def _markdown(outcomes, plain_outcomes):
+    rows = ["| component | case | call | status (shim) | status (pythonfmu alone) | message excerpt |",
+            "|---|---|---|---|---|---|"]
     labels = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
     calls = {"init": "fmi2ExitInitializationMode", "enter": "fmi2SetReal", "exit": "fmi2ExitInitializationMode",
              "step": "fmi2DoStep", "set": "fmi2SetReal", "setvr": "fmi2SetReal", "get": "fmi2GetReal",
@@ -375,7 +426,8 @@ def _markdown(outcomes):
     for kind, cases in (("plant", PLANT_CASES), ("controller", CONTROLLER_CASES)):
         for case_id, ops, _, text in cases:
             r = outcomes[kind][case_id]
-            errors = [f for s, _, f in r["log"] if s >= ERROR and not f.startswith("Fatal py")]
+            plain = plain_outcomes[kind][case_id]
+            errors = [f for s, _, f in r["log"] if s >= DISCARD and not f.startswith("Fatal py")]
             msg = errors[-1] if errors else ""
             msg = msg.split(": ", 1)[1] if ": " in msg else msg
             if r["statuses"][-1] == OK and text is None:
@@ -386,14 +438,19 @@ def _markdown(outcomes):
             elif len(msg) > 110:
                 msg = msg[:110] + "…"
             rows.append(f"| {kind} | {case_id} | {calls[ops[-1][0]]} | {labels[r['statuses'][-1]]} | "
-                        f"{msg.replace('|', '/')} |")
+                        f"{labels[plain['statuses'][-1]]} | {msg.replace('|', '/')} |")
     return "\n".join(rows)
 
 
 if __name__ == "__main__":
-    fmu_dir = Path(sys.argv[1])
-    res = {}
-    for kind, cases in (("plant", PLANT_CASES), ("controller", CONTROLLER_CASES)):
-        res[kind] = {r["id"]: r for r in _run("cases", str(next(fmu_dir.glob(f"*{kind.title()}.fmu"))),
-                                              _jsonable(cases))}
-    print(_markdown(res))
+    import tempfile
+
+    from robopid.fmu.builder import build_robot_fmus
+
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for shim in ("on", "off"):
+            plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=Path(tmp) / shim,
+                                                 status_shim=shim)
+            results.append(_outcomes({"plant": str(plant), "controller": str(controller)}))
+    print(_markdown(*results))

@@ -232,7 +232,8 @@ def variable_table(kind: str, robot_dict: dict, engine=None) -> list:
     raise FmuBuildError(f"FMU kind {kind!r}; expected one of {', '.join(KINDS)}")
 
 
-def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_path=None) -> Path:
+def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_path=None,
+              status_shim="auto") -> Path:
     """Build one FMU.
 
     Parameters:
@@ -244,11 +245,17 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
         engine: None (our Rodrigues plant) or "pinocchio" / "mujoco": a plant on that engine
             (:mod:`robopid.fmu.engine_plant`); needs ``urdf_path``, which the FMU carries.
         urdf_path: the URDF file ``model`` was loaded from (engine plants only).
+        status_shim: "auto" (default), "on" or "off": put the status shim
+            (:mod:`robopid.fmu.status_shim`) in front of pythonfmu's Linux binary, so that
+            refused calls return ``fmi2Error``. "auto" skips it, with a warning, when no C
+            compiler is found; "on" fails instead.
 
     Returns:
         Path of ``dest_dir/name.fmu``.
     """
     from pythonfmu.builder import FmuBuilder
+
+    from .status_shim import StatusShimError, shim_entries, shim_for_build
 
     if kind not in KINDS:
         raise FmuBuildError(f"FMU kind {kind!r}; expected one of {', '.join(KINDS)}")
@@ -302,9 +309,18 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
         finally:
             sys.path[:] = saved_path
             sys.modules.pop(module, None)
+    try:
+        shim, note = shim_for_build(status_shim)
+    except StatusShimError as exc:
+        raise FmuBuildError(f"building {name}.fmu: {exc}") from exc
+    if shim is None and status_shim == "auto":
+        import warnings
+
+        warnings.warn(f"{name}.fmu: {note}", RuntimeWarning, stacklevel=2)
     version = _version()
     rewrite_fmu(
         fmu, table,
+        files=None if shim is None else (lambda entries: shim_entries(entries, name, shim)),
         description=(f"{name}: " + (f"{ENGINE_PLANTS[engine][0]} dynamics of the robot " if engine else
                                     "Rodrigues-approach dynamics of the robot "
                                     if kind == "plant" else
@@ -354,7 +370,8 @@ def _check_engines(engines) -> tuple:
     return engines
 
 
-def build_robot_fmus(robot, name: str, tip=None, dest_dir="fmus", progress=None, engines=()) -> list:
+def build_robot_fmus(robot, name: str, tip=None, dest_dir="fmus", progress=None, engines=(),
+                     status_shim="auto") -> list:
     """Build ``<name>Plant.fmu`` and ``<name>Controller.fmu`` for a robot (and engine plants).
 
     Parameters:
@@ -365,6 +382,7 @@ def build_robot_fmus(robot, name: str, tip=None, dest_dir="fmus", progress=None,
         progress: optional callable receiving one line per built FMU.
         engines: third-party engines to build plants on as well ("pinocchio", "mujoco"):
             ``<name>PinocchioPlant.fmu``, ``<name>MujocoPlant.fmu``, from the same URDF.
+        status_shim: "auto", "on" or "off" (see :func:`build_fmu`).
 
     Returns:
         [plant path, controller path, engine plant paths...].
@@ -377,7 +395,7 @@ def build_robot_fmus(robot, name: str, tip=None, dest_dir="fmus", progress=None,
     jobs += [("plant", f"{name}{ENGINE_PLANTS[e][0]}Plant", e) for e in engines]
     for kind, fmu_name, engine in jobs:
         path = build_fmu(kind, model, fmu_name, dest_dir, engine=engine,
-                         urdf_path=urdf_path_of(robot) if engine else None)
+                         urdf_path=urdf_path_of(robot) if engine else None, status_shim=status_shim)
         paths.append(path)
         if progress is not None:
             what = f"{engine} plant" if engine else kind
@@ -385,7 +403,8 @@ def build_robot_fmus(robot, name: str, tip=None, dest_dir="fmus", progress=None,
     return paths
 
 
-def build_builtin_fmus(dest_dir="fmus", progress=None, engines=("pinocchio", "mujoco")) -> list:
+def build_builtin_fmus(dest_dir="fmus", progress=None, engines=("pinocchio", "mujoco"),
+                       status_shim="auto") -> list:
     """Build the FMUs of every built-in robot into ``dest_dir``.
 
     Plant and controller of each robot, and for the robots of :data:`BUILTIN_ENGINE_ROBOTS`
@@ -399,5 +418,6 @@ def build_builtin_fmus(dest_dir="fmus", progress=None, engines=("pinocchio", "mu
     for robot in builtin_robots():
         prefix = BUILTIN_PREFIX.get(robot, robot.title().replace("_", ""))
         paths += build_robot_fmus(robot, prefix, dest_dir=dest_dir, progress=progress,
-                                  engines=engines if robot in BUILTIN_ENGINE_ROBOTS else ())
+                                  engines=engines if robot in BUILTIN_ENGINE_ROBOTS else (),
+                                  status_shim=status_shim)
     return paths

@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import (POSITION_BOUND, FmuParameterError, ArrayIOSlave, fmi_call)
+from .slave_base import (POSITION_BOUND, ArrayIOSlave, FmuCallError, FmuParameterError, fmi_call)
 from .variables import MODES, controller_variables
 
 _INF = math.inf
@@ -202,7 +202,7 @@ class ControllerSlave(ArrayIOSlave):
         else:
             status = self._k_output(self._P, self._C, self._S, self._x, self._out)
             if status:
-                raise self._kernels.status_error(status, self._x, self._out, what="fmi2GetReal")
+                raise FmuCallError(str(self._kernels.status_error(status, self._x, self._out, what="fmi2GetReal")))
         self._y = self._out_tau_u.tolist()
         self._stale = False
 
@@ -223,21 +223,19 @@ class ControllerSlave(ArrayIOSlave):
     def do_step(self, current_time, step_size):
         """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
         if self._refused or not self.initialized or not (0.0 <= step_size < _INF):
-            self.log_error(self.step_refusal(current_time, step_size) or
-                           f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; expected a finite h >= 0")
-            return False
+            return self.refuse_step(current_time, step_size)
         try:
             status = self._k_advance(self._P, self._C, self._S, self._x, step_size, self._out)
         except Exception as exc:  # never leave through pythonfmu (fmi2Fatal): discard the step
             self._stale = True
-            self.log_error(f"doStep from t = {current_time!r} s over h = {step_size!r} s failed "
-                           f"({type(exc).__name__}: {exc})")
+            self.log_discard(f"doStep from t = {current_time!r} s over h = {step_size!r} s failed "
+                             f"({type(exc).__name__}: {exc})")
             return False
         self._stale = True
         if status:
             exc = self._kernels.status_error(status, self._x, self._out, step_size)
-            self.log_error(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s "
-                           f"failed: {exc}")
+            self.log_discard(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s "
+                             f"failed: {exc}")
             return False
         self.time = current_time + step_size
         return True

@@ -23,8 +23,8 @@ import sys
 from pythonfmu.enums import Fmi2Status
 
 from .robot_json import joint_summary
-from .slave_base import (REQUIREMENTS, FmuRequirementError, TableSlave, escape_log, missing_requirements,
-                         requirement_message)
+from .slave_base import (REQUIREMENTS, FmuParameterError, FmuRequirementError, TableSlave, escape_log, fmi_call,
+                         missing_requirements, requirement_message)
 from .variables import INTEGRATORS, MUJOCO_INTEGRATORS, engine_plant_variables
 
 #: File name of the robot's URDF inside an engine plant FMU's resources.
@@ -96,13 +96,13 @@ class EnginePlantSlave(TableSlave):
     def _check_positive(self, name: str) -> float:
         value = self.value(name)
         if not (value > 0 and math.isfinite(value)):
-            raise ValueError(f"parameter {name} = {value!r}; expected a finite value > 0")
+            raise FmuParameterError(f"parameter {name} = {value!r}; expected a finite value > 0")
         return float(value)
 
     def _check_code(self, codes: dict) -> str:
         code = self.value("integrator")
         if code not in codes:
-            raise ValueError(f"parameter integrator = {code!r}; expected one of "
+            raise FmuParameterError(f"parameter integrator = {code!r}; expected one of "
                              + ", ".join(f"{k} ({v})" for k, v in codes.items()))
         return codes[code]
 
@@ -117,7 +117,7 @@ class EnginePlantSlave(TableSlave):
             self._engine_key = key
         for i, value in enumerate(self.values["mass_factor"]):
             if not (value > 0 and math.isfinite(value)):
-                raise ValueError(f"parameter mass_factor[{i + 1}] = {value!r}; expected finite and > 0")
+                raise FmuParameterError(f"parameter mass_factor[{i + 1}] = {value!r}; expected finite and > 0")
         self._engine.set_mass_factors(self.values["mass_factor"])
         self._engine.set_gravity(self.values["gravity"])
         return self._engine
@@ -151,9 +151,11 @@ class EnginePlantSlave(TableSlave):
         self._stale = True
 
     # -- FMI hooks -----------------------------------------------------------------------------
+    @fmi_call("fmi2SetupExperiment")
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.time = float(start_time)
 
+    @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
         engine = self._prepared_engine()
         engine.reset(self.values["q0"], self.values["qd0"])
@@ -161,17 +163,19 @@ class EnginePlantSlave(TableSlave):
         self._stale = True
 
     def do_step(self, current_time, step_size):
+        if self._refused or not self.initialized or not (0.0 <= step_size < math.inf):
+            return self.refuse_step(current_time, step_size)
         np = self._np
         tau = np.add(self.values["tau"], self.values["tau_dist"])
         try:
             self._engine.step(tau, step_size)
         except (ArithmeticError, ValueError) as exc:
-            self.log_error(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s failed: {exc}")
+            self.log_discard(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s failed: {exc}")
             return False
         self._stale = True
         if not (np.all(np.isfinite(self._engine.q)) and np.all(np.isfinite(self._engine.qd))):
-            self.log_error(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s: the state "
-                           f"became non-finite (tau + tau_dist = {tau.tolist()}); check tau and the parameters")
+            self.log_discard(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s: the state "
+                             f"became non-finite (tau + tau_dist = {tau.tolist()}); check tau and the parameters")
             return False
         self.time = current_time + step_size
         return True

@@ -141,14 +141,18 @@ def _model_structure(variables, index) -> ET.Element:
     return node
 
 
-def rewrite_fmu(fmu_path, variables, **metadata) -> None:
+def rewrite_fmu(fmu_path, variables, files=None, **metadata) -> None:
     """Replace modelDescription.xml inside ``fmu_path`` by its completed version.
 
-    ``metadata`` are the keyword arguments of :func:`complete_model_description`.
+    ``files``: optional callable ``{name: bytes} -> {name: bytes}`` applied to the other
+    archive entries (e.g. to wrap the binary). ``metadata`` are the keyword arguments of
+    :func:`complete_model_description`.
     """
     fmu_path = Path(fmu_path)
     with zipfile.ZipFile(fmu_path) as zin:
         entries = [(item.filename, zin.read(item.filename)) for item in zin.infolist()]
+    if files is not None:
+        entries = list(files(dict(entries)).items())
     root = ET.fromstring(dict(entries)["modelDescription.xml"])
     complete_model_description(root, variables, **metadata)
     for element in root.iter():

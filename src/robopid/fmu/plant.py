@@ -226,9 +226,7 @@ class PlantSlave(ArrayIOSlave):
     def do_step(self, current_time, step_size):
         """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
         if self._refused or not self.initialized or not (0.0 <= step_size < _INF):
-            self.log_error(self.step_refusal(current_time, step_size) or
-                           f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; expected a finite h >= 0")
-            return False
+            return self.refuse_step(current_time, step_size)
         try:
             if self._integrator_code == 1:  # the hot path, inline
                 if self._plant_step(self._robot.packed, self._x, self._inputs, self._viscous, self._coulomb,
@@ -246,8 +244,8 @@ class PlantSlave(ArrayIOSlave):
         except Exception as exc:  # never leave through pythonfmu (fmi2Fatal): discard the step
             self._x[:] = self._committed[:2 * self._n]
             self._stale = True
-            self.log_error(f"doStep from t = {current_time!r} s over h = {step_size!r} s failed "
-                           f"({type(exc).__name__}: {exc}); state unchanged")
+            self.log_discard(f"doStep from t = {current_time!r} s over h = {step_size!r} s failed "
+                             f"({type(exc).__name__}: {exc}); state unchanged")
             return False
 
     def _step(self, current_time, step_size):
@@ -263,8 +261,8 @@ class PlantSlave(ArrayIOSlave):
                     self._robot, self._x[:n], self._x[n:], self._inputs[:n] + self._inputs[n:],
                     step_size, rtol=tol, atol=tol, viscous=self._viscous, coulomb=self._coulomb)
             except (ArithmeticError, ValueError) as exc:
-                self.log_error(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s "
-                               f"failed: {exc}")
+                self.log_discard(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s "
+                                 f"failed: {exc}")
                 return False
             ok = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
             if ok:
@@ -276,11 +274,11 @@ class PlantSlave(ArrayIOSlave):
                 self._stale = True
         if not ok:
             self._stale = True
-            self.log_error(f"doStep from t = {current_time!r} s over h = {step_size!r} s: "
-                           f"the state became non-finite (q = {self._x[:n].tolist()}, "
-                           f"qd = {self._x[n:].tolist()} before the step, tau + tau_dist = "
-                           f"{(self._inputs[:n] + self._inputs[n:]).tolist()}); state unchanged, "
-                           f"retry with a smaller step or max_substep, or check tau and the parameters")
+            self.log_discard(f"doStep from t = {current_time!r} s over h = {step_size!r} s: "
+                             f"the state became non-finite (q = {self._x[:n].tolist()}, "
+                             f"qd = {self._x[n:].tolist()} before the step, tau + tau_dist = "
+                             f"{(self._inputs[:n] + self._inputs[n:]).tolist()}); state unchanged, "
+                             f"retry with a smaller step or max_substep, or check tau and the parameters")
             return False
         self.time = current_time + step_size
         return True
@@ -293,11 +291,11 @@ class PlantSlave(ArrayIOSlave):
         k = max(range(2 * n), key=lambda j: abs(state[j]))
         name = f"q[{k + 1}]" if k < n else f"qd[{k - n + 1}]"
         bound = POSITION_BOUND if k < n else VELOCITY_BOUND
-        self.log_error(f"doStep from t = {current_time!r} s over h = {step_size!r} s: {name} would "
-                       f"become {state[k]!r}, beyond the sane bound {bound:g} (numerical blow-up: "
-                       f"step too large for the integrator, or absurd tau + tau_dist = "
-                       f"{(self._inputs[:n] + self._inputs[n:]).tolist()}); state unchanged, "
-                       f"retry with a smaller step or max_substep")
+        self.log_discard(f"doStep from t = {current_time!r} s over h = {step_size!r} s: {name} would "
+                         f"become {state[k]!r}, beyond the sane bound {bound:g} (numerical blow-up: "
+                         f"step too large for the integrator, or absurd tau + tau_dist = "
+                         f"{(self._inputs[:n] + self._inputs[n:]).tolist()}); state unchanged, "
+                         f"retry with a smaller step or max_substep")
         return False
 
     # -- FMU state -----------------------------------------------------------------------------

@@ -10,17 +10,22 @@
 * implements whole-state get/set and JSON serialization (no pickle);
 * answers every bad call with a message naming the variable and value (docs/reliability.md).
 
-What pythonfmu 0.7's C wrapper makes of the Python side (measured, docs/reliability.md):
-``do_step`` returning False gives ``fmi2Discard``; *any* exception leaving a slave method gives
-``fmi2Fatal`` (the wrapper logs ``repr(exception)`` and releases its references to the instance);
-``set_*``/``exit_initialization_mode`` have no other failure status -- ``fmi2Error`` cannot be
-returned from Python. So: a refused parameter, a call in the wrong state or an unknown value
-reference raises (``fmi2Fatal`` with the message; :func:`fatal_error` keeps the instance alive so
-that ``fmi2FreeInstance`` stays safe); a non-finite or absurd input is refused at ``fmi2SetReal``
-(value not stored, error logged) and the next ``fmi2DoStep`` returns ``fmi2Discard`` until a valid
-value is set; a failing step returns ``fmi2Discard`` with the state unchanged (retry possible).
-Every message goes through :func:`escape_log`: the wrapper hands it to the host's logger as
-the C *format* string.
+How a refusal reaches the host depends on the binary in front of the slave (docs/reliability.md):
+
+* **with the status shim** (:mod:`robopid.fmu.status_shim`, the default on Linux): a call returns
+  the most severe status the slave *logged* during it. A refused parameter, a call in the wrong
+  state, an unknown value reference or a refused input logs an error and returns normally:
+  the host gets ``fmi2Error``, the instance stays alive (``fmi2Reset``, ``fmi2SetFMUstate``,
+  ``fmi2FreeInstance`` work). A step that can be retried logs at discard level and returns
+  False: ``fmi2Discard``.
+* **with pythonfmu 0.7's binary alone**: ``do_step`` returning False gives ``fmi2Discard`` and
+  *any* exception gives ``fmi2Fatal`` (the wrapper logs ``repr(exception)`` and releases its
+  references to the instance); ``fmi2Error`` cannot be returned. So a refusal raises
+  (``fmi2Fatal``; :func:`fatal_error` keeps the instance alive so that ``fmi2FreeInstance``
+  stays safe) and a refused input is logged, not stored, and fails the next ``fmi2DoStep``.
+
+An unexpected exception (a bug) is ``fmi2Fatal`` either way. Every message goes through
+:func:`escape_log`: the wrapper hands it to the host's logger as the C *format* string.
 
 Only the standard library and pythonfmu are imported at module level, so that a missing numpy
 or numba is reported clearly instead of as an ImportError traceback.
@@ -40,6 +45,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.variables import Integer, Real, String
 
 from ..errors import RobopidError, RobotDescriptionError
+from .status_shim import shim_loaded
 
 #: Python packages the FMUs need at run time: (import name, minimum version).
 REQUIREMENTS = (("numpy", "1.24"), ("numba", "0.58"))
@@ -71,6 +77,10 @@ class FmuParameterError(RobotDescriptionError):
 
 class FmuCallError(RobopidError, RuntimeError):
     """An FMI call the FMU refuses: wrong state, unknown value reference, wrong type."""
+
+
+#: Exceptions that mean "this call is refused" (fmi2Error through the shim), not "a bug".
+REFUSALS = (FmuCallError, FmuParameterError, FmuStateError)
 
 
 #: Largest accepted |value| of a position-like input or state (rad or m).
@@ -113,8 +123,26 @@ def fatal_error(slave, function: str, exc: BaseException) -> BaseException:
     return exc
 
 
-def fmi_call(function: str):
-    """Decorator of an FMI entry point: an exception leaves through :func:`fatal_error`."""
+def refuse_call(slave, function: str, exc: BaseException, result=None):
+    """Answer a refused call (an exception of :data:`REFUSALS`): returns ``result`` or raises.
+
+    With the status shim loaded the refusal is logged as an error and ``result`` returned (the
+    host gets ``fmi2Error``, the instance lives on); without it ``exc`` leaves through
+    :func:`fatal_error` (``fmi2Fatal``).
+    """
+    if isinstance(exc, REFUSALS) and getattr(slave, "reports_status", False):
+        text = str(exc) if str(exc).startswith(function) else f"{function}: {exc}"
+        slave.log_error(text)
+        return result
+    raise fatal_error(slave, function, exc) from None
+
+
+def fmi_call(function: str, refused=None):
+    """Decorator of an FMI entry point: a refusal goes through :func:`refuse_call`.
+
+    ``refused``: callable of the call's arguments giving the value returned with ``fmi2Error``
+    (e.g. NaNs for ``get_real``); None returns None. Any other exception is ``fmi2Fatal``.
+    """
 
     def decorate(method):
         @functools.wraps(method)
@@ -122,11 +150,27 @@ def fmi_call(function: str):
             try:
                 return method(self, *args, **kwargs)
             except Exception as exc:
-                raise fatal_error(self, function, exc) from None
+                return refuse_call(self, function, exc, refused(*args) if refused else None)
 
         return entry
 
     return decorate
+
+
+def _nans(vrs, *_):
+    return [math.nan] * len(vrs)
+
+
+def _zeros(vrs, *_):
+    return [0] * len(vrs)
+
+
+def _falses(vrs, *_):
+    return [False] * len(vrs)
+
+
+def _empties(vrs, *_):
+    return [""] * len(vrs)
 
 
 def is_finite(value) -> bool:
@@ -251,6 +295,8 @@ class TableSlave(Fmi2Slave):
                 store = self.values.setdefault(var.group, [])
                 store.append(var.start)
         self.initialized = False
+        #: True when the status shim carries this instance's statuses (fmi2Error possible).
+        self.reports_status = shim_loaded(self.resources, self.modelName)
         self.time = 0.0
         self._refused = {}  # value reference -> (name, value) of inputs refused at fmi2SetReal
         for var in self.table:
@@ -331,17 +377,27 @@ class TableSlave(Fmi2Slave):
             self._refused.pop(vr, None)
 
     def step_refusal(self, current_time, step_size):
-        """Why a doStep from ``current_time`` over ``step_size`` cannot run (None if it can)."""
+        """Why a doStep from ``current_time`` over ``step_size`` cannot run: (status, message),
+        or None if it can. Status error: the call itself is wrong (wrong state, bad h);
+        discard: the step can be retried once the refused inputs are replaced."""
         if not self.initialized:
-            return f"doStep at t = {current_time!r} s before fmi2ExitInitializationMode"
+            return Fmi2Status.error, f"doStep at t = {current_time!r} s before fmi2ExitInitializationMode"
         if not (step_size >= 0.0 and step_size - step_size == 0.0):
-            return (f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; "
-                    f"expected a finite h >= 0")
+            return (Fmi2Status.error, f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; "
+                                      f"expected a finite h >= 0")
         if self._refused:
             names = ", ".join(f"{name} = {value!r}" for name, value in self._refused.values())
-            return (f"doStep from t = {current_time!r} s: refused input(s) {names} not replaced "
-                    f"by a valid value (finite, |value| <= {self.input_bound:g})")
+            return (Fmi2Status.discard, f"doStep from t = {current_time!r} s: refused input(s) {names} not "
+                                        f"replaced by a valid value (finite, |value| <= {self.input_bound:g})")
         return None
+
+    def refuse_step(self, current_time, step_size) -> bool:
+        """Log why this doStep cannot run (see :meth:`step_refusal`) and return False."""
+        status, message = self.step_refusal(current_time, step_size) or (
+            Fmi2Status.error, f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; "
+                              f"expected a finite h >= 0")
+        self.log(f"{self.instance_name}: {message}", status)
+        return False
 
     def _variables(self, vrs, kind, function):
         """The table entries of ``vrs``, checked to exist and be of ``kind`` (else FmuCallError)."""
@@ -373,22 +429,22 @@ class TableSlave(Fmi2Slave):
                 self._refused.pop(vr, None)
 
     # -- generic fmi2Get/Set (the slaves' fast paths fall back to these) ---------------------------
-    @fmi_call("fmi2GetReal")
+    @fmi_call("fmi2GetReal", refused=_nans)
     def get_real(self, vrs):
         self._variables(vrs, "Real", "fmi2GetReal")
         return [float(self.vars[vr].getter()) for vr in vrs]
 
-    @fmi_call("fmi2GetInteger")
+    @fmi_call("fmi2GetInteger", refused=_zeros)
     def get_integer(self, vrs):
         self._variables(vrs, "Integer", "fmi2GetInteger")
         return [int(self.vars[vr].getter()) for vr in vrs]
 
-    @fmi_call("fmi2GetBoolean")
+    @fmi_call("fmi2GetBoolean", refused=_falses)
     def get_boolean(self, vrs):
         self._variables(vrs, "Boolean", "fmi2GetBoolean")
         return [bool(self.vars[vr].getter()) for vr in vrs]
 
-    @fmi_call("fmi2GetString")
+    @fmi_call("fmi2GetString", refused=_empties)
     def get_string(self, vrs):
         self._variables(vrs, "String", "fmi2GetString")
         return [str(self.vars[vr].getter()) for vr in vrs]
@@ -426,8 +482,13 @@ class TableSlave(Fmi2Slave):
         return self.values[group][0]
 
     def log_error(self, message: str) -> None:
-        """Log an error for the host (``%`` escaped by :meth:`log`)."""
+        """Log an error for the host (``%`` escaped by :meth:`log`); with the status shim the
+        current call returns ``fmi2Error``."""
         self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
+
+    def log_discard(self, message: str) -> None:
+        """Log why a step is discarded (retry possible): ``fmi2Discard``, also with the shim."""
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.discard)
 
     # -- FMU state -------------------------------------------------------------------------------
     @fmi_call("fmi2GetFMUstate")
@@ -510,7 +571,7 @@ class ArrayIOSlave(TableSlave):
         except KeyError:  # not only inputs: the generic way (setters, type checks) for all of them
             super().set_real(vrs, values)
         except Exception as exc:  # pragma: no cover - pythonfmu passes floats
-            raise fatal_error(self, "fmi2SetReal", exc) from None
+            refuse_call(self, "fmi2SetReal", exc)
         self._stale = True
 
     def get_real(self, vrs):
@@ -523,6 +584,6 @@ class ArrayIOSlave(TableSlave):
             try:
                 self._refresh()
             except Exception as exc:
-                raise fatal_error(self, "fmi2GetReal", exc) from None
+                return refuse_call(self, "fmi2GetReal", exc, _nans(vrs))
         out = self._fast_outputs
         return [out[k] for k in ks]

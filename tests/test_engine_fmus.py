@@ -309,3 +309,44 @@ def test_swap_scenario_rejects_a_replacement_without_the_plant_contract(fmus, tm
     path.write_text(path.read_text(encoding="utf-8").replace("fmu.plant", "fmu.ctrl", 1), encoding="utf-8")
     with pytest.raises(ScenarioError, match=r"variants\[1\]\.fmu\.ctrl: unknown component 'ctrl'"):
         load_scenario(path)
+
+
+# --- bad input: the engine plants answer like our plant (tests/test_fmu_reliability.py harness) --
+
+ENGINE_CASES = {
+    "pinocchio": [
+        ("mass factor negative", [("enter", {"mass_factor[2]": -1.0}), ("exit",)], 3, "mass_factor[2] = -1.0"),
+        ("unknown integrator", [("enter", {"integrator": 9}), ("exit",)], 3, "integrator = 9"),
+        ("max_substep zero", [("enter", {"max_substep": 0.0}), ("exit",)], 3, "max_substep = 0.0"),
+    ],
+    "mujoco": [
+        ("mass factor nan", [("enter", {"mass_factor[1]": math.nan}), ("exit",)], 3, "mass_factor[1] = nan"),
+        ("timestep zero", [("enter", {"timestep": 0.0}), ("exit",)], 3, "timestep = 0.0"),
+    ],
+}
+COMMON_ENGINE_CASES = [
+    ("doStep before initialization", [("step", 0.0, 1e-3)], 3, "before fmi2ExitInitializationMode"),
+    ("doStep with h = nan", [("init", {}), ("step", 0.0, math.nan)], 3, "h = nan"),
+    ("tau nan at setReal", [("init", {}), ("set", "tau[1]", math.nan)], 3, "input tau[1] = nan refused"),
+    ("doStep after tau nan", [("init", {}), ("set", "tau[1]", math.nan), ("step", 0.0, 1e-3)], 2, "tau[1] = nan"),
+    ("retry after tau nan replaced", [("init", {}), ("set", "tau[1]", math.nan), ("step", 0.0, 1e-3),
+                                      ("set", "tau[1]", 0.1), ("step", 0.0, 1e-3)], 0, None),
+    ("unknown value reference", [("init", {}), ("getvr", 100000)], 3, "unknown value reference 100000"),
+    ("fixed parameter after initialization", [("init", {}), ("set", "mass_factor[1]", 2.0)], 3,
+     "mass_factor[1] is a fixed parameter"),
+    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], 3, "not readable"),
+]
+
+
+@pytest.mark.parametrize("engine", ["pinocchio", "mujoco"])
+def test_engine_plants_answer_bad_input_with_fmi2error_and_a_named_message(fmus, engine):
+    import test_fmu_reliability as harness
+
+    cases = ENGINE_CASES[engine] + COMMON_ENGINE_CASES
+    results = {r["id"]: r for r in harness._run("cases", fmus[engine], harness._jsonable(cases))}
+    for case_id, ops, expected, text in cases:
+        result = results[case_id]
+        assert result["statuses"][-1] == expected, result
+        assert len(result["statuses"]) == len(ops), result
+        if text is not None:
+            assert any(text in formatted for _, _, formatted in result["log"]), (case_id, result["log"])

@@ -134,6 +134,28 @@ def _case_foreign(path):
     return out
 
 
+def _case_error_cycles(path, count):
+    """RSS before/after ``count`` cycles of instantiate -> refused parameter (fmi2Error) -> free."""
+    import psutil
+
+    from test_fmu_reliability import Host
+
+    host = Host(path)
+    rss, statuses = [], set()
+    for k in range(count + 20):
+        host.instantiate(f"cycle{k}")
+        host.call("SetupExperiment", 0, 0.0, 0.0, 0, 0.0)
+        host.call("EnterInitializationMode")
+        host.set("mass_factor[2]", -1.0)
+        statuses.add(host.call("ExitInitializationMode"))
+        host.free()
+        host.log.clear()
+        if k == 19:  # after warm-up (imports, JIT, allocator pools)
+            rss.append(psutil.Process().memory_info().rss)
+    rss.append(psutil.Process().memory_info().rss)
+    return {"rss": rss, "statuses": sorted(statuses)}
+
+
 # -- test side ----------------------------------------------------------------------------------
 def _run(case, *args):
     code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
@@ -219,6 +241,16 @@ def test_the_shim_works_in_front_of_a_foreign_pythonfmu_fmu(test_fmu_dir, tmp_pa
     assert out["exit_fatal"] == FATAL
     assert out["step_after_fatal"] == FATAL
     assert any("only fmi2FreeInstance is allowed" in line for line in out["log_after_fatal"])
+
+
+@pytest.mark.fmu
+def test_instances_ending_in_fmi2error_are_freed_without_growth(neuroarm3_fmus):
+    """Without the shim each refusal was fmi2Fatal and its instance had to be kept alive
+    (about 90 KiB each, docs/reliability.md); with it the instance is freed normally."""
+    out = _run("error_cycles", str(neuroarm3_fmus["plant"]), 200)
+    before, after = out["rss"]
+    assert out["statuses"] == [ERROR]
+    assert after - before < 4 * 2**20, f"RSS grew by {(after - before) / 2**20:.2f} MiB over 200 cycles"
 
 
 # -- building ----------------------------------------------------------------------------------

@@ -5,6 +5,8 @@
 One macro step at h = 1 ms = set the FMU's inputs, fmi2DoStep, get its outputs, through fmpy.
 Prints the median cost per step of each FMU, of its do-nothing twin, their ratio (targets:
 plant <= 2x, controller <= 1.5x), and instantiate + initialize time per instance after the first.
+Then the cost of the status shim (the FMUs' Linux binary in front of pythonfmu's): the same FMUs
+built with and without it, measured alternately, three times each (median ratio).
 Each FMU runs in its own process (pythonfmu cannot re-instantiate a second binary in a process).
 """
 
@@ -122,6 +124,16 @@ def main(argv=None):
             null = build_null_fmu(kind, args.robot, tmp)
             real, base = measure(fmu, args.steps), measure(null, args.steps)
             rows.append((kind, real, base, target))
+        plain_plant, plain_controller = build_robot_fmus(args.robot, "Plain", dest_dir=Path(tmp) / "plain",
+                                                         status_shim="off")
+        shim_rows = []
+        for kind, shim, plain in (("plant", plant, plain_plant), ("controller", controller, plain_controller)):
+            with_shim, without = [], []
+            for _ in range(3):  # alternate, so that machine noise hits both alike
+                with_shim.append(measure(shim, args.steps, repeats=1)["step"])
+                without.append(measure(plain, args.steps, repeats=1)["step"])
+            ratios = sorted(a / b for a, b in zip(with_shim, without))
+            shim_rows.append((kind, sorted(with_shim)[1], sorted(without)[1], ratios))
     print(f"macro step at h = 1 ms (set inputs, doStep, get outputs via fmpy), {args.robot}, "
           f"median of {args.steps // 100} blocks of 100 steps")
     print(f"{'FMU':<11} {'robopid µs':>11} {'do-nothing µs':>14} {'ratio':>6} {'target':>7}"
@@ -130,6 +142,12 @@ def main(argv=None):
         ratio = real["step"] / base["step"]
         print(f"{kind:<11} {real['step'] * 1e6:11.1f} {base['step'] * 1e6:14.1f} {ratio:6.2f} "
               f"{'<= ' + str(target):>7} {real['first']:18.3f} {real['again']:14.4f}")
+    print()
+    print("status shim: the same FMU with and without it (median of 3 alternating runs)")
+    print(f"{'FMU':<11} {'with µs':>8} {'without µs':>11} {'ratio':>6} {'ratios':>20}")
+    for kind, with_shim, without, ratios in shim_rows:
+        print(f"{kind:<11} {with_shim * 1e6:8.1f} {without * 1e6:11.1f} {ratios[1]:6.3f} "
+              f"{', '.join(f'{r:.3f}' for r in ratios):>20}")
 
 
 if __name__ == "__main__":

@@ -316,7 +316,7 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
     if shim is None and status_shim == "auto":
         import warnings
 
-        warnings.warn(f"{name}.fmu: {note}", RuntimeWarning, stacklevel=2)
+        warnings.warn(note, RuntimeWarning, stacklevel=2)  # one message: shown once per process
     version = _version()
     rewrite_fmu(
         fmu, table,

@@ -137,7 +137,7 @@ def shim_for_build(mode: str = "auto") -> tuple:
     except StatusShimError as exc:
         if mode == "on":
             raise
-        return None, f"status shim not built ({exc}); the FMU reports refusals as fmi2Fatal"
+        return None, f"status shim not built ({exc}); these FMUs report refusals as fmi2Fatal"
 
 
 def shim_entries(entries: dict, model_identifier: str, shim: bytes) -> dict:

@@ -26,3 +26,16 @@ def test_grid_is_t0_plus_k_h():
 def test_bad_experiments_are_named(kwargs, message):
     with pytest.raises(ExperimentError, match=message.replace(".", r"\.").replace("(", r"\(")):
         Experiment(**kwargs).n_steps
+
+
+def test_start_inputs_is_checked_before_anything_runs():
+    """Experiment.start_inputs: only "propagated" / "zero", and "zero" only with Jacobi."""
+    from robopid.cosim import Experiment, System, simulate
+    from robopid.cosim.algorithm import CouplingScheme
+    from robopid.cosim.errors import ExperimentError
+
+    system = System([], [], {})
+    with pytest.raises(ExperimentError, match="start_inputs = 'zeros'; expected one of 'propagated', 'zero'"):
+        simulate(system, Experiment(0.0, 1.0, 0.1, CouplingScheme.JACOBI, start_inputs="zeros"))
+    with pytest.raises(ExperimentError, match="needs scheme = JACOBI, got GAUSS_SEIDEL"):
+        simulate(system, Experiment(0.0, 1.0, 0.1, CouplingScheme.GAUSS_SEIDEL, start_inputs="zero"))

@@ -40,7 +40,6 @@ import re
 import shutil
 import sys
 import tempfile
-import threading
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -606,9 +605,6 @@ def read_ssp(path, step_size_s: float | None = None, scheme=None) -> SspSystem:
 
 # ----------------------------------------------------------------------------- fmpy semantics
 
-_patch_lock = threading.Lock()
-
-
 def simulate_fmpy_semantics(system, experiment, record=None):
     """Run ``system`` with our master under the loop semantics of fmpy's ``simulate_ssp``.
 
@@ -619,10 +615,9 @@ def simulate_fmpy_semantics(system, experiment, record=None):
     ``doStep(t, h)``, read its outputs; then copy outputs to the connected inputs.  So step 0
     uses 0.0 for every connected input and step ``k >= 1`` the outputs after step ``k - 1``:
     our Jacobi scheme from ``k = 1`` on.  This function is :func:`robopid.cosim.simulate`
-    with ``CouplingScheme.JACOBI``, the initialization propagation skipped and the connected
-    inputs set to 0.0 at ``k = 0`` (the master's own algorithm object; the class is swapped for
-    the call, under a lock).  Connection gains/offsets are applied (fmpy ignores them: compare
-    only systems without them).
+    with ``scheme=JACOBI`` and ``start_inputs="zero"`` (see
+    :class:`~robopid.cosim.master.Experiment`).  Connection gains/offsets are applied (fmpy
+    ignores them: compare only systems without them).
 
     Row alignment: fmpy's row labelled ``t_k`` holds the values *after* step ``k`` (outputs at
     ``t_{k+1}``); our row ``k + 1`` holds the same outputs.
@@ -630,7 +625,8 @@ def simulate_fmpy_semantics(system, experiment, record=None):
     Parameters
     ----------
     system, experiment, record
-        As for :func:`robopid.cosim.simulate` (``experiment.scheme`` is ignored).
+        As for :func:`robopid.cosim.simulate` (``experiment.scheme`` and
+        ``experiment.start_inputs`` are replaced).
 
     Returns
     -------
@@ -638,29 +634,11 @@ def simulate_fmpy_semantics(system, experiment, record=None):
     """
     import dataclasses
 
-    from robopid.cosim import master
-    from robopid.cosim.algorithm import CouplingScheme, FixedStepAlgorithm
+    from robopid.cosim import simulate
+    from robopid.cosim.algorithm import CouplingScheme
 
-    class _FmpyLoop(FixedStepAlgorithm):
-        def initialize_propagation(self) -> None:
-            return None
-
-        def update_jacobi(self, k: int) -> None:
-            if k == 0:
-                self.values[:] = 0.0
-                for unit in self._setters_all:
-                    self._set(unit, unit.sets_all, 0)
-                return
-            super().update_jacobi(k)
-
-    experiment = dataclasses.replace(experiment, scheme=CouplingScheme.JACOBI)
-    with _patch_lock:
-        saved = master.FixedStepAlgorithm
-        master.FixedStepAlgorithm = _FmpyLoop
-        try:
-            return master.simulate(system, experiment, record=record)
-        finally:
-            master.FixedStepAlgorithm = saved
+    experiment = dataclasses.replace(experiment, scheme=CouplingScheme.JACOBI, start_inputs="zero")
+    return simulate(system, experiment, record=record)
 
 
 # ----------------------------------------------------------------------------- run

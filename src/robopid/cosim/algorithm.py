@@ -41,7 +41,8 @@ as float64; an Integer/Enumeration input receives ``rint(u)``, a Boolean input `
     ``fmi2DoStep``), then set all inputs from those values and step every component.  This is
     the semantics of fmpy's SSP loop (``fmpy.ssp.simulation.simulate_ssp``: after all
     ``doStep`` calls, outputs are copied to the connected inputs of the next step), except that
-    the first step uses the outputs after initialization where fmpy's connectors start at 0.0.
+    the first step uses the outputs after initialization where fmpy's connectors start at 0.0
+    (``Experiment(start_inputs="zero")`` gives fmpy's start too).
     An output with direct feedthrough is *not* re-evaluated after its inputs change, so every
     feedthrough path adds one communication step of delay: with a plant ``q`` and a feedthrough
     controller, the plant steps over ``[t_k, t_{k+1})`` with ``tau`` computed from ``q(t_{k-1})``.
@@ -326,8 +327,14 @@ class FixedStepAlgorithm:
         start_s: float,
         step_size_s: float,
         n_steps: int,
+        zero_start: bool = False,
     ):
         self.scheme = CouplingScheme(scheme)
+        #: fmpy's simulate_ssp semantics: no propagation at initialization, connected inputs
+        #: 0.0 at k = 0 (Jacobi only; see the module docstring).
+        self.zero_start = bool(zero_start)
+        if self.zero_start and self.scheme is not CouplingScheme.JACOBI:
+            raise CosimConfigError("zero_start (fmpy's simulate_ssp semantics) needs the Jacobi scheme")
         self.start_s = float(start_s)
         self.step_size_s = float(step_size_s)
         self.n_steps = int(n_steps)
@@ -486,7 +493,15 @@ class FixedStepAlgorithm:
                 self._set(unit, unit.sets_other, k)
 
     def update_jacobi(self, k: int) -> None:
-        """Read all outputs, then set all inputs, for the components communicating at ``k``."""
+        """Read all outputs, then set all inputs, for the components communicating at ``k``.
+
+        With :attr:`zero_start`, ``k = 0`` reads nothing and sets every connected input to 0.0.
+        """
+        if k == 0 and self.zero_start:
+            self.values[:] = 0.0
+            for unit in self._setters_all:
+                self._set(unit, unit.sets_all, 0)
+            return
         last = k == self.n_steps
         for unit in self._readers_all:
             if k % unit.m == 0 or last:
@@ -498,8 +513,11 @@ class FixedStepAlgorithm:
     def initialize_propagation(self) -> None:
         """Propagate outputs to inputs at t0 (in initialization mode), Gauss-Seidel order.
 
-        (With JACOBI and an algebraic loop: once, in declaration order.)
+        (With JACOBI and an algebraic loop: once, in declaration order. With :attr:`zero_start`:
+        nothing, as in fmpy's simulate_ssp.)
         """
+        if self.zero_start:
+            return
         self.update_gauss_seidel(0, self._init_order_units)
 
     def update(self, k: int) -> None:

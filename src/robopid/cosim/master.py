@@ -56,18 +56,27 @@ class Component:
     logging_on: bool = True
 
 
+#: Values of :attr:`Experiment.start_inputs`.
+START_INPUTS = ("propagated", "zero")
+
+
 @dataclass(frozen=True)
 class Experiment:
     """Fixed-step experiment on ``[start_s, stop_s]`` with communication step ``step_size_s`` (s).
 
     ``(stop_s - start_s) / step_size_s`` must be an integer N (relative tolerance 1e-9); the
     communication points are ``t_k = start_s + k*step_size_s``, k = 0..N.
+
+    ``start_inputs``: "propagated" (default) sets the connected inputs from the outputs during
+    initialization; "zero" skips that and starts every connected input at 0.0 -- the semantics
+    of fmpy's ``simulate_ssp`` (with ``scheme`` JACOBI only; see :mod:`robopid.cosim.algorithm`).
     """
 
     start_s: float = 0.0
     stop_s: float = 1.0
     step_size_s: float = 1e-3
     scheme: CouplingScheme = CouplingScheme.GAUSS_SEIDEL
+    start_inputs: str = "propagated"
 
     @property
     def n_steps(self) -> int:
@@ -329,6 +338,12 @@ def simulate(
     """
     scheme = CouplingScheme(experiment.scheme)
     n_steps = _n_steps(experiment)
+    if experiment.start_inputs not in START_INPUTS:
+        raise ExperimentError(f"experiment start_inputs = {experiment.start_inputs!r}; expected one of "
+                              + ", ".join(repr(s) for s in START_INPUTS))
+    if experiment.start_inputs == "zero" and scheme is not CouplingScheme.JACOBI:
+        raise ExperimentError("experiment start_inputs = 'zero' (fmpy's simulate_ssp semantics) needs "
+                              f"scheme = JACOBI, got {scheme.name}")
     if not isinstance(record_every, int) or record_every < 1:
         raise ExperimentError(f"record_every must be an integer >= 1, got {record_every!r}")
     descriptions: dict[str, FmuDescription] = {}
@@ -392,6 +407,7 @@ def simulate(
             experiment.start_s,
             experiment.step_size_s,
             n_steps,
+            zero_start=experiment.start_inputs == "zero",
         )
         algorithm.initialize_propagation()
         for instance in instances:

@@ -8,7 +8,8 @@ include 0, tiny, huge and non-finite sizes; sequences mix calls before and after
 and FMU-state snapshots/restores.
 
 Each FMU runs in its own subprocess (pythonfmu 0.7: one instance per process is safe) with ONE
-instance, reset by fmi2Reset between examples. The example count is printed (``-s``) and checked.
+instance, reset by fmi2Reset between examples; the plant with the host's logging on, the
+controller with it off (the statuses must be the same either way). The example count is printed (``-s``) and checked.
 """
 
 from __future__ import annotations
@@ -41,7 +42,8 @@ def _case_hypothesis(path, kind, max_examples):
     from test_fmu_reliability import Host
 
     host = Host(path)
-    host.instantiate(f"hyp_{kind}")
+    # the plant with the host's logging on, the controller with it off: statuses must not depend on it
+    host.instantiate(f"hyp_{kind}", logging_on=kind == "plant")
     md_vars = host.md.modelVariables
     n = sum(1 for v in md_vars if v.name.startswith("q0[")) if kind == "plant" else \
         sum(1 for v in md_vars if v.name.startswith("q_ref["))

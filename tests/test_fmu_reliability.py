@@ -167,12 +167,12 @@ class Host:
         self.fmu = None
         self._FMU2Slave = FMU2Slave
 
-    def instantiate(self, name):
+    def instantiate(self, name, logging_on=True):
         if self.fmu is None:
             self.fmu = self._FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip,
                                        modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instanceName = name
-        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
 
     def free(self):
         self.fmu.fmi2FreeInstance(self.fmu.component)

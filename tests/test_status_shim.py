@@ -95,6 +95,19 @@ def _case_lifecycle(path):
     host.call("FreeFMUstate", ctypes.byref(bad))
     host.free()
 
+    # the host turned logging off: the status and the reason of a refusal still arrive
+    first = len(host.log)
+    host.instantiate("quiet", logging_on=False)
+    host.call("SetupExperiment", 0, 0.0, 0.0, 0, 0.0)
+    host.call("EnterInitializationMode")
+    host.set("mass_factor[2]", -1.0)
+    out["quiet_exit"] = host.call("ExitInitializationMode")
+    no_categories = (ctypes.c_char_p * 1)()
+    out["quiet_debug_logging"] = host.call("SetDebugLogging", 0, 0, no_categories)
+    out["quiet_step"] = host.call("DoStep", 0.0, 1e-3, 1)
+    out["quiet_log"] = [(s, f) for s, _, f in host.log[first:]]
+    host.free()
+
     # a NULL or foreign component: fmi2Error, no crash
     lib = host.fmu.dll
     lib.fmi2DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
@@ -134,6 +147,30 @@ def _case_foreign(path):
     return out
 
 
+def _case_foreign_logging(path):
+    """ActuatorLag (tests/fmus_src) logs an info line, then raises, for time_constant <= 0."""
+    import ctypes
+
+    from test_fmu_reliability import Host
+
+    host = Host(path)
+    out = {}
+    for label, logging_on, categories in (("off", False, None), ("on", True, None),
+                                          ("errors only", True, [b"logStatusError", b"logStatusFatal"])):
+        host.log.clear()
+        host.instantiate(f"lag_{label.replace(' ', '_')}", logging_on=logging_on)
+        if categories is not None:
+            array = (ctypes.c_char_p * len(categories))(*categories)
+            host.call("SetDebugLogging", 1, len(categories), array)
+        host.call("SetupExperiment", 0, 0.0, 0.0, 0, 0.0)
+        host.call("EnterInitializationMode")
+        host.set("time_constant", -1.0)
+        status = host.call("ExitInitializationMode")
+        out[label] = {"status": status, "log": [(s, f) for s, _, f in host.log]}
+        host.free()
+    return out
+
+
 def _case_error_cycles(path, count):
     """RSS before/after ``count`` cycles of instantiate -> refused parameter (fmi2Error) -> free."""
     import psutil
@@ -166,6 +203,18 @@ def _run(case, *args):
     assert proc.returncode == 0, f"case {case} failed (rc {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
     return json.loads(line[len("RESULT="):])
+
+
+def _wrapped(fmu_dir, tmp_path, name):
+    """A copy of the test FMU ``name`` (tests/fmus_src) with the status shim in front."""
+    with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as zin:
+        entries = {i.filename: zin.read(i.filename) for i in zin.infolist()}
+    entries = status_shim.shim_entries(entries, name, status_shim.compile_shim())
+    wrapped = tmp_path / f"{name}.fmu"
+    with zipfile.ZipFile(wrapped, "w") as zout:
+        for entry, data in entries.items():
+            zout.writestr(entry, data)
+    return wrapped
 
 
 @pytest.fixture(scope="module")
@@ -219,6 +268,34 @@ def test_a_refused_state_leaves_the_saved_state_usable(lifecycle):
 
 
 @pytest.mark.fmu
+def test_with_logging_off_a_refusal_still_returns_fmi2error_and_its_reason(lifecycle):
+    """The shim runs pythonfmu's binary with logging on and filters for the host itself:
+    the status must not depend on the host's logging settings, and the reason of a non-OK
+    status is always delivered."""
+    assert lifecycle["quiet_exit"] == ERROR
+    assert lifecycle["quiet_debug_logging"] == OK
+    assert lifecycle["quiet_step"] == ERROR  # still not initialized
+    messages = [f for s, f in lifecycle["quiet_log"] if s == ERROR]
+    assert any("mass_factor[2] = -1.0" in f for f in messages)
+    assert any("before fmi2ExitInitializationMode" in f for f in messages)
+
+
+@pytest.mark.fmu
+def test_informational_messages_follow_the_hosts_logging_settings(test_fmu_dir, tmp_path):
+    """ActuatorLag logs 'time_constant = -1.0 s; expected > 0' with status OK, then raises
+    (fmi2Fatal): the info line reaches the host only with logging on and its category enabled,
+    the fatal line always."""
+    out = _run("foreign_logging", str(_wrapped(test_fmu_dir, tmp_path, "ActuatorLag")))
+    info = "time_constant = -1.0 s; expected > 0"
+    for label in ("off", "on", "errors only"):
+        assert out[label]["status"] == FATAL
+        assert any(s == FATAL for s, _ in out[label]["log"]), (label, out[label])
+    assert not any(info in f for _, f in out["off"]["log"])
+    assert any(s == OK and info in f for s, f in out["on"]["log"])
+    assert not any(info in f for _, f in out["errors only"]["log"])
+
+
+@pytest.mark.fmu
 def test_a_null_or_foreign_component_is_an_error_not_a_crash(lifecycle):
     assert lifecycle["null_component"] == ERROR
     assert lifecycle["foreign_component"] == ERROR
@@ -228,15 +305,7 @@ def test_a_null_or_foreign_component_is_an_error_not_a_crash(lifecycle):
 def test_the_shim_works_in_front_of_a_foreign_pythonfmu_fmu(test_fmu_dir, tmp_path):
     """CosimIntegrator logs an error and returns False (pythonfmu: fmi2Discard) -> fmi2Error with
     the shim; its exception (fmi2Fatal) passes through, and the shim refuses every later call."""
-    source = test_fmu_dir / "CosimIntegrator.fmu"
-    wrapped = tmp_path / "CosimIntegrator.fmu"
-    with zipfile.ZipFile(source) as zin:
-        entries = {i.filename: zin.read(i.filename) for i in zin.infolist()}
-    entries = status_shim.shim_entries(entries, "CosimIntegrator", status_shim.compile_shim())
-    with zipfile.ZipFile(wrapped, "w") as zout:
-        for name, data in entries.items():
-            zout.writestr(name, data)
-    out = _run("foreign", str(wrapped))
+    out = _run("foreign", str(_wrapped(test_fmu_dir, tmp_path, "CosimIntegrator")))
     assert out["steps"] == [OK, ERROR, ERROR]  # the first step starts at t = 0 <= fail_time
     assert out["exit_fatal"] == FATAL
     assert out["step_after_fatal"] == FATAL

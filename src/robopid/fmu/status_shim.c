@@ -12,7 +12,13 @@
  *
  * so a refused parameter, an unknown value reference or a call in the wrong state reaches the
  * host as fmi2Error, with the instance alive (fmi2Reset, fmi2SetFMUstate, fmi2FreeInstance work).
- * Log messages are forwarded to the host unchanged (same format string, no arguments).
+ *
+ * For that the shim must see every message, whatever the host's logging settings: the wrapped
+ * binary always runs with logging on and all categories, and the shim applies the host's
+ * settings itself. A message with a non-OK status (it explains the status of the call) always
+ * reaches the host; an OK (informational) message only with logging on and its category
+ * enabled (no categories given = all). Messages are forwarded unchanged (same format string,
+ * no arguments).
  *
  * It also refuses, with fmi2Error, calls on a NULL or foreign component, and every call but
  * fmi2FreeInstance after the binary returned fmi2Fatal.
@@ -178,8 +184,27 @@ typedef struct {
     fmi2CallbackFunctions wrapped; /* what the binary gets: our logger, the host's memory */
     fmi2Status reported;           /* most severe status logged during the current call */
     int fatal;                     /* the binary returned fmi2Fatal */
+    int logging_on;                /* the host's loggingOn */
+    size_t n_categories;           /* the host's categories (0 = all) */
+    char **categories;
     char name[256];
 } Shim;
+
+static void free_categories(Shim *s) {
+    for (size_t i = 0; i < s->n_categories; ++i) free(s->categories[i]);
+    free(s->categories);
+    s->categories = NULL;
+    s->n_categories = 0;
+}
+
+/* Should an informational (fmi2OK) message of `category` reach the host? */
+static int host_wants(const Shim *s, fmi2String category) {
+    if (!s->logging_on) return 0;
+    if (s->n_categories == 0) return 1;
+    for (size_t i = 0; i < s->n_categories; ++i)
+        if (category && strcmp(category, s->categories[i]) == 0) return 1;
+    return 0;
+}
 
 static __thread Shim *instantiating; /* the binary logs with a NULL environment in fmi2Instantiate */
 
@@ -192,7 +217,8 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
     Shim *s = env ? (Shim *)env : instantiating;
     if (s == NULL) return;
     note_status(s, status);
-    if (s->host.logger) s->host.logger(s->host.componentEnvironment, name, status, category, message);
+    if (s->host.logger && (status != fmi2OK || host_wants(s, category)))
+        s->host.logger(s->host.componentEnvironment, name, status, category, message);
 }
 
 static void shim_log(Shim *s, fmi2Status status, fmi2String message) {
@@ -276,10 +302,11 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     s->wrapped.logger = shim_logger;
     s->wrapped.stepFinished = NULL; /* canRunAsynchronuously = false */
     s->wrapped.componentEnvironment = s;
+    s->logging_on = loggingOn != 0;
     snprintf(s->name, sizeof s->name, "%s", name);
     instantiating = s;
     s->inner = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->wrapped,
-                                     visible, loggingOn);
+                                     visible, 1 /* the shim filters; it must see every message */);
     instantiating = NULL;
     if (s->inner == NULL) {
         s->magic = 0;
@@ -294,11 +321,39 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
     if (s == NULL) return;
     inner.fmi2FreeInstance(s->inner);
     s->magic = 0;
+    free_categories(s);
     free(s);
 }
 
-FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
-                              const fmi2String categories[]), loggingOn, nCategories, categories)
+/* The host's settings stay with the shim; the wrapped binary keeps logging everything. */
+EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                                      const fmi2String categories[]) {
+    ENTER(c, fmi2SetDebugLogging)
+    char **copy = NULL;
+    if (nCategories > 0) {
+        if (categories == NULL) {
+            shim_log(s, fmi2Error, "fmi2SetDebugLogging: nCategories > 0 with categories = NULL");
+            return fmi2Error;
+        }
+        copy = (char **)calloc(nCategories, sizeof(char *));
+        if (copy == NULL) return fmi2Error;
+        for (size_t i = 0; i < nCategories; ++i) {
+            const char *text = categories[i] ? categories[i] : "";
+            copy[i] = (char *)malloc(strlen(text) + 1);
+            if (copy[i] == NULL) {
+                for (size_t j = 0; j < i; ++j) free(copy[j]);
+                free(copy);
+                return fmi2Error;
+            }
+            strcpy(copy[i], text);
+        }
+    }
+    free_categories(s);
+    s->logging_on = loggingOn != 0;
+    s->categories = copy;
+    s->n_categories = nCategories;
+    return finish(s, inner.fmi2SetDebugLogging(s->inner, 1, 0, NULL));
+}
 FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime),
         toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime)

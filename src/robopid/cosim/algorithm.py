@@ -314,6 +314,10 @@ class FixedStepAlgorithm:
     scheme : CouplingScheme
     start_s, step_size_s : float
     n_steps : int
+        N, the number of base steps.
+    zero_start : bool
+        fmpy's ``simulate_ssp`` start (``Experiment(start_inputs="zero")``, Jacobi only): no
+        propagation at initialization, every connected input 0.0 at ``k = 0``.
     """
 
     def __init__(

@@ -239,6 +239,33 @@ def test_mujoco_default_timestep_agrees_with_our_plant(loops):
     assert np.abs(mj - reference).max() < 1e-10
 
 
+VISCOUS = {f"viscous_friction[{i + 1}]": b for i, b in enumerate((0.5, 0.3, 0.2))}
+COULOMB = {f"coulomb_friction[{i + 1}]": fc for i, fc in enumerate((0.2, 0.1, 0.3))}
+
+
+def test_pinocchio_plant_with_friction_matches_our_plant(loops):
+    """Viscous and Coulomb friction (the same parameters on both plants) change the loop, alike."""
+    _, ours = loops("plant", 1.0, **VISCOUS, **COULOMB)
+    _, pin = loops("pinocchio", 1.0, **VISCOUS, **COULOMB)
+    _, frictionless = loops("plant", 1.0)
+    dq = np.abs(pin - ours).max()
+    print(f"with friction: Pinocchio vs our plant max |dq| = {dq:.3e} rad; friction effect "
+          f"{np.abs(ours - frictionless).max():.3e} rad")
+    assert dq < 1e-8
+    assert np.abs(ours - frictionless).max() > 1e-3
+
+
+def test_mujoco_plant_with_viscous_friction_agrees_with_the_reference(loops):
+    """MuJoCo's joint damping is the contract's viscous friction: against our plant's DOP853."""
+    _, reference = loops("plant", 1.0, integrator=2, tolerance=1e-12, **VISCOUS)
+    _, mj = loops("mujoco", 1.0, **VISCOUS)
+    _, frictionless = loops("mujoco", 1.0)
+    dq = np.abs(mj - reference).max()
+    print(f"with viscous friction: MuJoCo (0.1 ms) vs DOP853 max |dq| = {dq:.3e} rad")
+    assert dq < 1e-10
+    assert np.abs(mj - frictionless).max() > 1e-3
+
+
 @pytest.mark.parametrize("plant", ["plant", "pinocchio", "mujoco"])
 def test_nominal_closed_loop_meets_the_analytic_response(loops, plant):
     t, q = loops(plant, 1.0)
@@ -318,10 +345,14 @@ ENGINE_CASES = {
         ("mass factor negative", [("enter", {"mass_factor[2]": -1.0}), ("exit",)], 3, "mass_factor[2] = -1.0"),
         ("unknown integrator", [("enter", {"integrator": 9}), ("exit",)], 3, "integrator = 9"),
         ("max_substep zero", [("enter", {"max_substep": 0.0}), ("exit",)], 3, "max_substep = 0.0"),
+        ("viscous friction negative", [("enter", {"viscous_friction[1]": -0.1}), ("exit",)], 3,
+         "viscous_friction[1] = -0.1"),
     ],
     "mujoco": [
         ("mass factor nan", [("enter", {"mass_factor[1]": math.nan}), ("exit",)], 3, "mass_factor[1] = nan"),
         ("timestep zero", [("enter", {"timestep": 0.0}), ("exit",)], 3, "timestep = 0.0"),
+        ("coulomb friction (not modelled by MuJoCo)", [("enter", {"coulomb_friction[2]": 0.3}), ("exit",)], 3,
+         "coulomb_friction[2] = 0.3"),
     ],
 }
 COMMON_ENGINE_CASES = [

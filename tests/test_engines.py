@@ -622,3 +622,75 @@ def test_paper_loop_with_mass_variation_agrees_across_engines():
     assert max_error(run(MujocoEngine(path, timestep_s=1e-4, integrator="RK4"), 1.3), ours) <= 1e-8
     assert max_error(run(RodriguesEngine(path), 1.0), ours) > 1e-4
     assert max_error(ours[-1], q_ref) <= 1e-3  # settled (λ = 0.1 s, 2 s run)
+
+
+# --------------------------------------------------------------------------- friction
+
+FRICTION_B = np.array([0.3, 0.5, 0.1])  # N·m·s/rad
+FRICTION_FC = np.array([0.2, 0.0, 0.4])  # N·m
+
+
+def _contract_friction(qd, b, fc):
+    """The plant contract's friction torque, written out here: −b q̇ − F_c tanh(q̇ / 1e-3)."""
+    return -b * qd - fc * np.tanh(qd / 1e-3)
+
+
+@pytest.mark.parametrize("name", ["pinocchio", "rodrigues"])
+def test_friction_enters_the_dynamics_as_the_plant_contract_says(name):
+    """Pinocchio with friction vs our Rodrigues dynamics at tau + the contract's friction torque."""
+    path, tip = ROBOTS["neuroarm3"]
+    robot = robot_of("neuroarm3")
+    engine = create_engine(name, path, tip=tip)
+    engine.set_friction(FRICTION_B, FRICTION_FC)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, qd, tau = rng.uniform(-1, 1, 3), rng.uniform(-0.01, 0.01, 3), rng.uniform(-2, 2, 3)
+        expected = robot.forward_dynamics(q, qd, tau + _contract_friction(qd, FRICTION_B, FRICTION_FC))
+        np.testing.assert_allclose(engine.forward_dynamics(q, qd, tau), expected, rtol=1e-10, atol=1e-12)
+
+
+def test_mujoco_viscous_friction_is_its_joint_damping_and_coulomb_is_refused():
+    path, tip = ROBOTS["neuroarm3"]
+    robot = robot_of("neuroarm3")
+    engine = MujocoEngine(path, tip=tip)
+    engine.set_friction(FRICTION_B, np.zeros(3))
+    q, qd, tau = np.array([0.1, 0.7, -0.3]), np.array([0.4, -0.2, 0.003]), np.array([0.5, -1.0, 0.2])
+    np.testing.assert_allclose(engine.forward_dynamics(q, qd, tau),
+                               robot.forward_dynamics(q, qd, tau - FRICTION_B * qd), rtol=1e-10, atol=1e-12)
+    with pytest.raises(EngineError, match=r"no Coulomb friction.*coulomb_friction\[1\] = 0.2, coulomb_friction\[3\] = 0.4"):
+        engine.set_friction(FRICTION_B, FRICTION_FC)
+    np.testing.assert_array_equal(engine.friction[0], FRICTION_B)  # a refused call changes nothing
+    engine.set_friction(np.zeros(3), np.zeros(3))  # friction off again: back to the loss-free model
+    np.testing.assert_allclose(engine.forward_dynamics(q, qd, tau), robot.forward_dynamics(q, qd, tau),
+                               rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("cls", ENGINES)
+def test_negative_or_non_finite_friction_is_refused_by_name(cls):
+    path, tip = ROBOTS["neuroarm3"]
+    engine = cls(path, tip=tip)
+    with pytest.raises(EngineError, match=r"viscous_friction\[2\] = -0.1"):
+        engine.set_friction([0.0, -0.1, 0.0], [0.0, 0.0, 0.0])
+    with pytest.raises(EngineError, match="coulomb_friction"):
+        engine.set_friction([0.0, 0.0, 0.0], [0.0, math.nan, 0.0])
+
+
+def test_open_loop_pinocchio_with_friction_matches_our_plant_integrator():
+    """Same torque sequence with friction: Pinocchio + RK4 vs our plant's RK4 (both evaluate the
+    friction at every RK4 stage)."""
+    robot = robot_of("neuroarm3")
+    law = open_loop(open_loop_levels(robot))
+    path, tip = ROBOTS["neuroarm3"]
+    engine = PinocchioEngine(path, tip=tip, max_substep_s=MAX_SUBSTEP)
+    engine.set_friction(FRICTION_B, FRICTION_FC)
+    pq = run_engine(engine, law)
+    q, qd = initial_state(robot.n)
+    ours = []
+    for k in range(STEPS):
+        q, qd, _ = integrate_fixed_step(robot, q, qd, law(k, q, qd), H, MAX_SUBSTEP,
+                                        viscous=FRICTION_B, coulomb=FRICTION_FC)
+        ours.append(np.array(q))
+    ours = np.array(ours)
+    assert max_error(pq, ours) <= 1e-8
+    frictionless = trajectories("neuroarm3", "open")[1]
+    assert max_error(ours, frictionless) > 1e-3  # the friction really changed the motion

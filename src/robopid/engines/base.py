@@ -66,6 +66,10 @@ class PlantEngine(Protocol):
     def set_gravity(self, gravity) -> None:
         """Gravitational acceleration in the base frame, shape (3,), m/s²."""
 
+    def set_friction(self, viscous, coulomb) -> None:
+        """Joint friction of the plant contract: torque −b q̇ − F_c tanh(q̇ / v_c) at each joint,
+        b = ``viscous`` (N·m·s/rad), F_c = ``coulomb`` (N·m), v_c = 1e-3 rad/s."""
+
     def reset(self, q0, qd0) -> None:
         """Start from q0 (rad or m), qd0 (rad/s or m/s); the held torque becomes zero."""
 
@@ -226,6 +230,8 @@ class EngineBase:
         self.joint_names = tuple(self.chain.joint_names)
         self.tool_name = self.chain.tool_name
         self._mass_factors = np.ones(self.n)
+        self._viscous = np.zeros(self.n)
+        self._coulomb = np.zeros(self.n)
         self._q = np.zeros(self.n)
         self._qd = np.zeros(self.n)
         self._tau = np.zeros(self.n)
@@ -266,6 +272,32 @@ class EngineBase:
         self.gravity = check_gravity(gravity)
         self._apply_gravity(self.gravity)
         self._qdd = None
+
+    def set_friction(self, viscous, coulomb) -> None:
+        """Joint friction, shapes (n,): torque −b q̇ − F_c tanh(q̇ / v_c) added at each joint
+        (b = ``viscous`` in N·m·s/rad, F_c = ``coulomb`` in N·m, both >= 0; v_c =
+        :data:`robopid.dynamics.integrators.COULOMB_VELOCITY`) -- our plant's
+        ``viscous_friction`` / ``coulomb_friction``. Default: none."""
+        b = self._vector("viscous_friction", viscous)
+        fc = self._vector("coulomb_friction", coulomb)
+        bad = [f"{name}[{i + 1}] = {float(v)!r}" for name, arr in (("viscous_friction", b), ("coulomb_friction", fc))
+               for i, v in enumerate(arr) if not v >= 0.0]
+        if bad:
+            raise EngineError("friction coefficients must be >= 0: " + ", ".join(bad))
+        self._apply_friction(b, fc)
+        self._viscous, self._coulomb = b, fc
+        self._qdd = None
+
+    @property
+    def friction(self) -> tuple:
+        """(viscous, coulomb) coefficients, shapes (n,)."""
+        return self._viscous.copy(), self._coulomb.copy()
+
+    def friction_torque(self, qd) -> np.ndarray:
+        """−b q̇ − F_c tanh(q̇ / v_c) at ``qd`` (n,), N·m (N)."""
+        from ..dynamics.integrators import COULOMB_VELOCITY
+
+        return -self._viscous * qd - self._coulomb * np.tanh(qd / COULOMB_VELOCITY)
 
     def reset(self, q0, qd0) -> None:
         """Set the state to (q0, qd0), shapes (n,); the held torque becomes zero."""
@@ -360,6 +392,10 @@ class EngineBase:
 
     def _apply_gravity(self, gravity: np.ndarray) -> None:
         raise NotImplementedError
+
+    def _apply_friction(self, viscous: np.ndarray, coulomb: np.ndarray) -> None:
+        """Take new friction coefficients (raise EngineError if the engine cannot model them).
+        Engines that add :meth:`friction_torque` in ``_acceleration`` need nothing here."""
 
     def _set_physical_state(self) -> None:
         """Push self._q, self._qd, self._tau into the engine's own data (if it keeps any)."""

@@ -13,6 +13,10 @@ by MuJoCo's URDF importer:
 
 After compiling, constraints (contacts, joint limits, equality) and passive forces are
 disabled (springs and dampers too) and damping, armature, friction loss and stiffness set to zero, gravity set.
+Viscous friction (:meth:`set_friction`) becomes MuJoCo's joint damping (``dof_damping``, the
+damper flag enabled): the passive torque −b q̇, evaluated by MuJoCo's integrator at every
+stage. Coulomb friction is refused: MuJoCo's ``frictionloss`` is a constraint, not the plant
+contract's −F_c tanh(q̇ / v_c).
 ``step(tau, h)`` runs ``ceil(h / timestep_s - 1e-9)`` MuJoCo steps of equal length h/steps
 with ``qfrc_applied = tau`` (no actuators). Mass factors scale ``body_mass`` and
 ``body_inertia`` of every body of chain body i's rigid group (``body_ipos`` unchanged), which is
@@ -226,6 +230,19 @@ class MujocoEngine(EngineBase):
 
     def _apply_gravity(self, gravity):
         self.model.opt.gravity[:] = gravity
+
+    def _apply_friction(self, viscous, coulomb):
+        bad = [f"coulomb_friction[{i + 1}] = {float(v)!r}" for i, v in enumerate(coulomb) if v != 0.0]
+        if bad:
+            raise EngineError("the MuJoCo plant models no Coulomb friction (MuJoCo's frictionloss is a "
+                              "constraint, not the contract's -Fc tanh(qd/vc)): " + ", ".join(bad)
+                              + "; use 0 here, or the Pinocchio or robopid plant")
+        self.model.dof_damping[self._dadr] = viscous
+        damper = int(self._mj.mjtDisableBit.mjDSBL_DAMPER)
+        if viscous.any():
+            self.model.opt.disableflags &= ~damper
+        else:
+            self.model.opt.disableflags |= damper
 
     def _load(self, data, q, qd, tau):
         data.qpos[self._qadr] = q

@@ -143,6 +143,8 @@ class PinocchioEngine(EngineBase):
         self.model.gravity.linear = gravity
 
     def _acceleration(self, q, qd, tau):
+        if self._viscous.any() or self._coulomb.any():
+            tau = tau + self.friction_torque(qd)
         a = self._pin.aba(self.model, self.data, self.configuration(q), self._to_v(qd), self._to_v(tau))
         return np.asarray(a)[self._v_index].copy()
 

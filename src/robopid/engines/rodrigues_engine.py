@@ -67,14 +67,16 @@ class RodriguesEngine(EngineBase):
 
         if self.integrator == "rk4":
             q, qd, _ = integrators.integrate_fixed_step(self.robot, self._q, self._qd, tau, duration,
-                                                        self.max_substep_s)
+                                                        self.max_substep_s, viscous=self._viscous,
+                                                        coulomb=self._coulomb)
         else:
             q, qd, _ = integrators.integrate_adaptive(self.robot, self._q, self._qd, tau, duration,
-                                                      rtol=self.tolerance, atol=self.tolerance)
+                                                      rtol=self.tolerance, atol=self.tolerance,
+                                                      viscous=self._viscous, coulomb=self._coulomb)
         return np.array(q), np.array(qd)
 
     def _acceleration(self, q, qd, tau):
-        return self.robot.forward_dynamics(q, qd, tau)
+        return self.robot.forward_dynamics(q, qd, tau + self.friction_torque(qd))
 
     def _tool_point(self, q):
         return self.robot.end_effector(q)

@@ -2,7 +2,7 @@
 
 A thin adapter from FMI onto :class:`~robopid.engines.base.PlantEngine` (see docs/engines.md
 and docs/plant-interface.md): parameters → engine options, ``set_mass_factors``,
-``set_gravity``; ``exitInitializationMode`` → ``reset(q0, qd0)``; ``doStep(t, h)`` →
+``set_gravity``, ``set_friction``; ``exitInitializationMode`` → ``reset(q0, qd0)``; ``doStep(t, h)`` →
 ``step(tau + tau_dist, h)``; outputs ``q``, ``qd``, ``ee`` from the engine's state (no direct
 feedthrough), ``qdd`` from ``forward_dynamics(q, qd, tau + tau_dist)`` at the current inputs;
 ``fmi2Get/SetFMUstate`` → ``get_state`` / ``set_state``.
@@ -115,9 +115,17 @@ class EnginePlantSlave(TableSlave):
         if key != self._engine_key:
             self._engine = create_engine(self.engine, self._urdf_path, chain=self._chain, **options)
             self._engine_key = key
-        for i, value in enumerate(self.values["mass_factor"]):
-            if not (value > 0 and math.isfinite(value)):
-                raise FmuParameterError(f"parameter mass_factor[{i + 1}] = {value!r}; expected finite and > 0")
+        problems = [f"parameter mass_factor[{i + 1}] = {value!r}; expected finite and > 0"
+                    for i, value in enumerate(self.values["mass_factor"]) if not (value > 0 and math.isfinite(value))]
+        for group in ("viscous_friction", "coulomb_friction"):
+            problems += [f"parameter {group}[{i + 1}] = {value!r}; expected finite and >= 0"
+                         for i, value in enumerate(self.values[group]) if not (value >= 0 and math.isfinite(value))]
+        if problems:
+            raise FmuParameterError(f"{len(problems)} invalid parameter value(s): " + "; ".join(problems))
+        try:
+            self._engine.set_friction(self.values["viscous_friction"], self.values["coulomb_friction"])
+        except ValueError as exc:  # EngineError: e.g. Coulomb friction on MuJoCo
+            raise FmuParameterError(f"parameter coulomb_friction: {exc}") from None
         self._engine.set_mass_factors(self.values["mass_factor"])
         self._engine.set_gravity(self.values["gravity"])
         return self._engine

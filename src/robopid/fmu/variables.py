@@ -324,18 +324,18 @@ def engine_plant_variables(engine, joint_names, joint_types, gravity=(0.0, 0.0, 
     """The variables of a plant FMU on a third-party engine ("pinocchio" or "mujoco").
 
     The plant contract of :func:`plant_variables` (``tau``, ``tau_dist``, ``q``, ``qd``,
-    ``qdd``, ``ee``, ``mass_factor``, ``q0``, ``qd0``, ``gravity``, in the same order and with
-    the same names, units and causalities) without our plant's optional friction parameters,
-    followed by the engine's options: Pinocchio ``integrator`` (1 = RK4, 2 = adaptive DOP853),
-    ``max_substep``, ``tolerance``; MuJoCo ``integrator`` (:data:`MUJOCO_INTEGRATORS`) and
-    ``timestep``.
+    ``qdd``, ``ee``, ``mass_factor``, ``q0``, ``qd0``, ``viscous_friction``,
+    ``coulomb_friction``, ``gravity``, in the same order and with the same names, units and
+    causalities; the MuJoCo plant refuses a non-zero ``coulomb_friction``), followed by the
+    engine's options: Pinocchio ``integrator`` (1 = RK4, 2 = adaptive DOP853), ``max_substep``,
+    ``tolerance``; MuJoCo ``integrator`` (:data:`MUJOCO_INTEGRATORS`) and ``timestep``.
 
     Returns:
         list of :class:`Variable`, in value-reference order.
     """
     if engine not in ENGINE_PLANTS:
         raise ValueError(f"engine {engine!r}; expected one of {', '.join(ENGINE_PLANTS)}")
-    skip = {"viscous_friction", "coulomb_friction", "integrator", "max_substep", "tolerance"}
+    skip = {"integrator", "max_substep", "tolerance"}
     rows = [v for v in plant_variables(joint_names, joint_types, gravity) if v.group not in skip]
     if engine == "pinocchio":
         rows += [v for v in plant_variables(joint_names, joint_types, gravity)

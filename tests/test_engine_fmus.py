@@ -166,6 +166,7 @@ def test_engine_slave_outputs_before_init_and_qdd_feedthrough(kind, resources):
 def test_engine_slave_bad_parameter_is_named(kind, name, value, message, resources):
     slave = _slave(kind, resources, **{name: value})
     slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
     with pytest.raises(ValueError, match=message):
         slave.exit_initialization_mode()
 
@@ -174,6 +175,7 @@ def test_engine_slave_bad_parameter_is_named(kind, name, value, message, resourc
 def test_engine_slave_state_round_trip(kind, resources):
     slave = _slave(kind, resources, **{"q0[2]": Q0[1], "tau[1]": 0.3})
     slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
     slave.exit_initialization_mode()
     for k in range(5):
         assert slave.do_step(k * 1e-3, 1e-3)
@@ -366,6 +368,9 @@ COMMON_ENGINE_CASES = [
     ("fixed parameter after initialization", [("init", {}), ("set", "mass_factor[1]", 2.0)], 3,
      "mass_factor[1] is a fixed parameter"),
     ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], 3, "not readable"),
+    ("exitInitializationMode without enterInitializationMode", [("setup",), ("exit",)], 3,
+     "fmi2ExitInitializationMode in state instantiated"),
+    ("doStep after terminate", [("init", {}), ("terminate",), ("step", 0.0, 1e-3)], 3, "after fmi2Terminate"),
 ]
 
 

@@ -42,7 +42,7 @@ OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 # ops: ("init", {name: value}) = setup + enter + set + exit (the exit is one op);
 #      ("enter", {name: value}) = setup + enter + set; ("exit",); ("step", t, h);
 #      ("set", name, value) / ("seti", name, value); ("get", name); ("getvr", vr); ("setvr", vr, value);
-#      ("geti", name); ("garbage_state",).
+#      ("geti", name); ("garbage_state",); ("setup",), ("enterim",), ("terminate",): that call alone.
 PLANT_CASES = [
     ("mass factor negative", [("enter", {"mass_factor[2]": -1.0}), ("exit",)], (ERROR, FATAL), "mass_factor[2] = -1.0"),
     ("mass factor zero", [("enter", {"mass_factor[1]": 0.0}), ("exit",)], (ERROR, FATAL), "mass_factor[1] = 0.0"),
@@ -88,6 +88,20 @@ PLANT_CASES = [
     ("retry with a small step after blow-up", [("init", {"max_substep": 1.0}), ("set", "tau[1]", 1e9),
                                                ("step", 0.0, 1.0), ("step", 0.0, 1e-6)], (OK, OK), None),
     ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL), "not readable"),
+    # call order (FMI 2.0 state machine): setup -> enter -> exit -> doStep ... -> terminate
+    ("enterInitializationMode twice", [("enter", {}), ("enterim",)], (ERROR, FATAL),
+     "fmi2EnterInitializationMode in state initializationMode"),
+    ("exitInitializationMode without enterInitializationMode", [("setup",), ("exit",)], (ERROR, FATAL),
+     "fmi2ExitInitializationMode in state instantiated"),
+    ("setupExperiment after initialization", [("init", {}), ("setup",)], (ERROR, FATAL),
+     "fmi2SetupExperiment in state stepComplete"),
+    ("terminate before initialization", [("setup",), ("terminate",)], (ERROR, FATAL),
+     "fmi2Terminate in state instantiated"),
+    ("doStep after terminate", [("init", {}), ("terminate",), ("step", 0.0, 1e-3)], (ERROR, DISCARD),
+     "after fmi2Terminate"),
+    ("setReal after terminate", [("init", {}), ("terminate",), ("set", "tau[1]", 0.1)], (ERROR, FATAL),
+     "fmi2SetReal in state terminated"),
+    ("getReal after terminate (allowed)", [("init", {}), ("terminate",), ("get", "q[1]")], (OK, OK), None),
 ]
 
 CONTROLLER_CASES = [
@@ -123,6 +137,20 @@ CONTROLLER_CASES = [
     ("retry after q nan replaced", [("init", {}), ("set", "q[1]", NAN), ("step", 0.0, 1e-3),
                                     ("set", "q[1]", 0.2), ("step", 0.0, 1e-3)], (OK, OK), None),
     ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL), "not readable"),
+    # call order (FMI 2.0 state machine): setup -> enter -> exit -> doStep ... -> terminate
+    ("enterInitializationMode twice", [("enter", {}), ("enterim",)], (ERROR, FATAL),
+     "fmi2EnterInitializationMode in state initializationMode"),
+    ("exitInitializationMode without enterInitializationMode", [("setup",), ("exit",)], (ERROR, FATAL),
+     "fmi2ExitInitializationMode in state instantiated"),
+    ("setupExperiment after initialization", [("init", {}), ("setup",)], (ERROR, FATAL),
+     "fmi2SetupExperiment in state stepComplete"),
+    ("terminate before initialization", [("setup",), ("terminate",)], (ERROR, FATAL),
+     "fmi2Terminate in state instantiated"),
+    ("doStep after terminate", [("init", {}), ("terminate",), ("step", 0.0, 1e-3)], (ERROR, DISCARD),
+     "after fmi2Terminate"),
+    ("setReal after terminate", [("init", {}), ("terminate",), ("set", "q[1]", 0.1)], (ERROR, FATAL),
+     "fmi2SetReal in state terminated"),
+    ("getReal after terminate (allowed)", [("init", {}), ("terminate",), ("get", "q[1]")], (OK, OK), None),
 ]
 
 
@@ -234,6 +262,12 @@ def _run_ops(host, ops):
                 status = max(status, host.call("ExitInitializationMode"))
         elif kind == "exit":
             status = host.call("ExitInitializationMode")
+        elif kind == "setup":
+            status = host.call("SetupExperiment", 0, 0.0, 0.0, 0, 0.0)
+        elif kind == "enterim":
+            status = host.call("EnterInitializationMode")
+        elif kind == "terminate":
+            status = host.call("Terminate")
         elif kind == "step":
             status = host.call("DoStep", op[1], op[2], 1)
         elif kind == "set":
@@ -422,7 +456,8 @@ def _markdown(outcomes, plain_outcomes):
     labels = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
     calls = {"init": "fmi2ExitInitializationMode", "enter": "fmi2SetReal", "exit": "fmi2ExitInitializationMode",
              "step": "fmi2DoStep", "set": "fmi2SetReal", "setvr": "fmi2SetReal", "get": "fmi2GetReal",
-             "getvr": "fmi2GetReal", "geti": "fmi2GetInteger", "garbage_state": "fmi2SetFMUstate"}
+             "getvr": "fmi2GetReal", "geti": "fmi2GetInteger", "garbage_state": "fmi2SetFMUstate",
+             "setup": "fmi2SetupExperiment", "enterim": "fmi2EnterInitializationMode", "terminate": "fmi2Terminate"}
     for kind, cases in (("plant", PLANT_CASES), ("controller", CONTROLLER_CASES)):
         for case_id, ops, _, text in cases:
             r = outcomes[kind][case_id]

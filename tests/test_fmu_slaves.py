@@ -162,10 +162,12 @@ def test_plant_outputs_follow_q0_before_init_and_qdd_feeds_through(resources, ro
 def test_plant_bad_parameter_is_named(resources):
     slave = PlantSlave(instance_name="plant", resources=resources)
     _set(slave, {"integrator": 7})
+    slave.enter_initialization_mode()
     with pytest.raises(ValueError, match="integrator = 7"):
         slave.exit_initialization_mode()
     slave = PlantSlave(instance_name="plant", resources=resources)
     _set(slave, {"mass_factor[2]": -1.0})
+    slave.enter_initialization_mode()
     with pytest.raises(robopid.RobotDescriptionError, match=r"mass_factor\[2\]"):
         slave.exit_initialization_mode()
 
@@ -215,6 +217,7 @@ def test_controller_output_reacts_to_inputs_without_a_step(resources, robot):
 def test_controller_bad_mode_is_named(resources):
     slave = ControllerSlave(instance_name="ctrl", resources=resources)
     _set(slave, {"mode": 5})
+    slave.enter_initialization_mode()
     with pytest.raises(ValueError, match="mode = 5"):
         slave.exit_initialization_mode()
 

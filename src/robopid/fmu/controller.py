@@ -36,7 +36,8 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import (POSITION_BOUND, ArrayIOSlave, FmuCallError, FmuParameterError, fmi_call)
+from .slave_base import (INITIALIZATION_MODE, INSTANTIATED, POSITION_BOUND, STEP_COMPLETE, ArrayIOSlave,
+                         FmuCallError, FmuParameterError, fmi_call)
 from .variables import MODES, controller_variables
 
 _INF = math.inf
@@ -212,17 +213,19 @@ class ControllerSlave(ArrayIOSlave):
     # -- FMI hooks ----------------------------------------------------------------------------
     @fmi_call("fmi2SetupExperiment")
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.require_phase("fmi2SetupExperiment", INSTANTIATED)
         self.time = float(start_time)
 
     @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
+        self.require_phase("fmi2ExitInitializationMode", INITIALIZATION_MODE)
         self._make_law().reset(*self._inputs())
-        self.initialized = True
+        self.phase = STEP_COMPLETE
         self._stale = True
 
     def do_step(self, current_time, step_size):
         """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
-        if self._refused or not self.initialized or not (0.0 <= step_size < _INF):
+        if self._refused or self.phase is not STEP_COMPLETE or not (0.0 <= step_size < _INF):
             return self.refuse_step(current_time, step_size)
         try:
             status = self._k_advance(self._P, self._C, self._S, self._x, step_size, self._out)

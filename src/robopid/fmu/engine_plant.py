@@ -23,8 +23,9 @@ import sys
 from pythonfmu.enums import Fmi2Status
 
 from .robot_json import joint_summary
-from .slave_base import (REQUIREMENTS, FmuParameterError, FmuRequirementError, TableSlave, escape_log, fmi_call,
-                         missing_requirements, requirement_message)
+from .slave_base import (INITIALIZATION_MODE, INSTANTIATED, REQUIREMENTS, STEP_COMPLETE, FmuParameterError,
+                         FmuRequirementError, TableSlave, escape_log, fmi_call, missing_requirements,
+                         requirement_message)
 from .variables import INTEGRATORS, MUJOCO_INTEGRATORS, engine_plant_variables
 
 #: File name of the robot's URDF inside an engine plant FMU's resources.
@@ -161,17 +162,19 @@ class EnginePlantSlave(TableSlave):
     # -- FMI hooks -----------------------------------------------------------------------------
     @fmi_call("fmi2SetupExperiment")
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.require_phase("fmi2SetupExperiment", INSTANTIATED)
         self.time = float(start_time)
 
     @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
+        self.require_phase("fmi2ExitInitializationMode", INITIALIZATION_MODE)
         engine = self._prepared_engine()
         engine.reset(self.values["q0"], self.values["qd0"])
-        self.initialized = True
+        self.phase = STEP_COMPLETE
         self._stale = True
 
     def do_step(self, current_time, step_size):
-        if self._refused or not self.initialized or not (0.0 <= step_size < math.inf):
+        if self._refused or self.phase is not STEP_COMPLETE or not (0.0 <= step_size < math.inf):
             return self.refuse_step(current_time, step_size)
         np = self._np
         tau = np.add(self.values["tau"], self.values["tau_dist"])

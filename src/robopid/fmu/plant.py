@@ -22,8 +22,8 @@ import math
 
 from .robot_json import joint_summary
 from .slave_base import (OPTIONAL_REQUIREMENTS, POSITION_BOUND, TORQUE_BOUND, VELOCITY_BOUND,
-                         FmuCallError, FmuParameterError, ArrayIOSlave, fmi_call,
-                         missing_requirements)
+                         INITIALIZATION_MODE, INSTANTIATED, STEP_COMPLETE, ArrayIOSlave, FmuCallError,
+                         FmuParameterError, fmi_call, missing_requirements)
 from .variables import INTEGRATORS, plant_variables
 
 
@@ -170,6 +170,7 @@ class PlantSlave(ArrayIOSlave):
     # -- FMI hooks -----------------------------------------------------------------------------
     @fmi_call("fmi2SetupExperiment")
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.require_phase("fmi2SetupExperiment", INSTANTIATED)
         self.time = float(start_time)
 
     def parameter_problems(self) -> list:
@@ -214,18 +215,19 @@ class PlantSlave(ArrayIOSlave):
 
     @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
+        self.require_phase("fmi2ExitInitializationMode", INITIALIZATION_MODE)
         np = self._np
         self._prepare()
         n = self._n
         self._x[:n] = np.asarray(self.values["q0"], dtype=float)
         self._x[n:] = np.asarray(self.values["qd0"], dtype=float)
         self._committed = self._x.tolist()
-        self.initialized = True
+        self.phase = STEP_COMPLETE
         self._stale = True
 
     def do_step(self, current_time, step_size):
         """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
-        if self._refused or not self.initialized or not (0.0 <= step_size < _INF):
+        if self._refused or self.phase is not STEP_COMPLETE or not (0.0 <= step_size < _INF):
             return self.refuse_step(current_time, step_size)
         try:
             if self._integrator_code == 1:  # the hot path, inline

@@ -79,6 +79,10 @@ class FmuCallError(RobopidError, RuntimeError):
     """An FMI call the FMU refuses: wrong state, unknown value reference, wrong type."""
 
 
+#: The FMI 2.0 Co-Simulation states a slave tracks (standard, section 4.2.4), in order.
+INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE, TERMINATED = (
+    "instantiated", "initializationMode", "stepComplete", "terminated")
+
 #: Exceptions that mean "this call is refused" (fmi2Error through the shim), not "a bug".
 REFUSALS = (FmuCallError, FmuParameterError, FmuStateError)
 
@@ -294,7 +298,8 @@ class TableSlave(Fmi2Slave):
             if var.causality in ("input", "parameter"):
                 store = self.values.setdefault(var.group, [])
                 store.append(var.start)
-        self.initialized = False
+        #: The FMI state: INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE or TERMINATED.
+        self.phase = INSTANTIATED
         #: True when the status shim carries this instance's statuses (fmi2Error possible).
         self.reports_status = shim_loaded(self.resources, self.modelName)
         self.time = 0.0
@@ -316,6 +321,18 @@ class TableSlave(Fmi2Slave):
 
     #: Largest accepted |input| (in the inputs' units); larger or non-finite ones are refused.
     input_bound = math.inf
+
+    @property
+    def initialized(self) -> bool:
+        """True once fmi2ExitInitializationMode succeeded (also after fmi2Terminate)."""
+        return self.phase is STEP_COMPLETE or self.phase is TERMINATED
+
+    def require_phase(self, function: str, *allowed) -> None:
+        """Raise FmuCallError (a refusal) unless the FMI state is one of ``allowed``."""
+        if self.phase not in allowed:
+            raise FmuCallError(f"{function} in state {self.phase} (allowed in: {', '.join(allowed)}); "
+                               f"call order: fmi2SetupExperiment, fmi2EnterInitializationMode, "
+                               f"fmi2ExitInitializationMode, fmi2DoStep ..., fmi2Terminate")
 
     # -- hooks for subclasses ----------------------------------------------------------------
     def variable_table(self, robot_description: dict) -> list:
@@ -380,6 +397,8 @@ class TableSlave(Fmi2Slave):
         """Why a doStep from ``current_time`` over ``step_size`` cannot run: (status, message),
         or None if it can. Status error: the call itself is wrong (wrong state, bad h);
         discard: the step can be retried once the refused inputs are replaced."""
+        if self.phase is TERMINATED:
+            return Fmi2Status.error, f"doStep at t = {current_time!r} s after fmi2Terminate"
         if not self.initialized:
             return Fmi2Status.error, f"doStep at t = {current_time!r} s before fmi2ExitInitializationMode"
         if not (step_size >= 0.0 and step_size - step_size == 0.0):
@@ -415,6 +434,7 @@ class TableSlave(Fmi2Slave):
         return out
 
     def _set_checked(self, vrs, values, kind, function):
+        self.require_phase(function, INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE)
         vrs, values = list(vrs), list(values)
         for var in self._variables(vrs, kind, function):
             if var.causality not in ("input", "parameter"):
@@ -467,11 +487,13 @@ class TableSlave(Fmi2Slave):
 
     @fmi_call("fmi2EnterInitializationMode")
     def enter_initialization_mode(self):
-        pass
+        self.require_phase("fmi2EnterInitializationMode", INSTANTIATED)
+        self.phase = INITIALIZATION_MODE
 
     @fmi_call("fmi2Terminate")
     def terminate(self):
-        pass
+        self.require_phase("fmi2Terminate", STEP_COMPLETE)
+        self.phase = TERMINATED
 
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
         """Queue ``msg`` for the host's logger, ``%`` escaped (it is used as a C format string)."""
@@ -499,6 +521,7 @@ class TableSlave(Fmi2Slave):
             "robot": self.robot_description.get("name"),
             "values": {group: list(store) for group, store in self.values.items()},
             "initialized": self.initialized,
+            "phase": self.phase,
             "time": self.time,
             "internal": self.internal_state(),
         }
@@ -519,7 +542,12 @@ class TableSlave(Fmi2Slave):
                 raise FmuStateError(f"{self.instance_name}: FMU state variable group {group!r} "
                                     f"does not match this FMU")
             store[:] = values
-        self.initialized = bool(state["initialized"])
+        phase = state.get("phase", STEP_COMPLETE if state["initialized"] else INSTANTIATED)
+        phases = (INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE, TERMINATED)
+        if phase not in phases:
+            raise FmuStateError(f"{self.instance_name}: FMU state with phase {phase!r}; expected one of "
+                                f"{', '.join(phases)}")
+        self.phase = phases[phases.index(phase)]  # the module's own string objects (compared with 'is')
         self.time = float(state["time"])
         self._refused.clear()
         self.restore_internal_state(state["internal"])
@@ -553,6 +581,8 @@ class ArrayIOSlave(TableSlave):
     _output_slot: dict = {}
 
     def set_real(self, vrs, values):
+        if self.phase is TERMINATED:
+            return TableSlave.set_real(self, vrs, values)  # refused there, with the message
         slot = self._input_slot
         inputs = self._fast_inputs
         hi = self.input_bound

@@ -109,3 +109,37 @@ def test_output_without_dependencies_attribute_depends_on_every_input(tmp_path, 
 
     fmu = rewrite(test_fmu_dir / "CosimGain.fmu", tmp_path / "EmptyDeps.fmu", replace=empty)
     assert load_fmu(fmu).feedthrough_inputs("y") == ()
+
+
+_CLOSE_CHILD = r"""
+import json, sys
+from robopid.cosim.fmu import FmuInstance, load_fmu
+instance = FmuInstance(load_fmu(sys.argv[1]), "plant", True)
+calls = []
+terminate = instance.slave.terminate
+instance.slave.terminate = lambda: (calls.append("terminate"), terminate())[1]
+instance.call("setupExperiment", None, 0.0, 1.0)
+instance.call("enterInitializationMode")
+if sys.argv[2] == "exit":
+    instance.call("exitInitializationMode")
+instance.close()
+print("RESULT=" + json.dumps({"calls": calls, "log": list(instance.log_messages)}))
+"""
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("exit_first", [False, True], ids=["in initialization mode", "initialized"])
+def test_close_terminates_only_an_initialized_instance(neuroarm3_fmus, exit_first):
+    """fmi2Terminate is allowed only after initialization: an instance left in initialization
+    mode (another component failed first) is freed without it, and gets no refused call.
+    (One instance per process: pythonfmu 0.7, see tests/test_fmu_built.py.)"""
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", _CLOSE_CHILD, str(neuroarm3_fmus["plant"]),
+                           "exit" if exit_first else "stay"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1][7:])
+    assert result["calls"] == (["terminate"] if exit_first else [])
+    assert not any("fmi2Terminate" in line for line in result["log"]), result["log"]

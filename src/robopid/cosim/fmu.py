@@ -389,6 +389,8 @@ class FmuInstance:
             _log_targets.pop(self._log_id, None)
             raise FmiCallFailed("fmi2Instantiate", 3) from None
         self._instantiated = True
+        #: fmi2ExitInitializationMode succeeded (fmi2Terminate is allowed only after it).
+        self.initialized = False
         self.handle = self.slave.component
         fast = self.slave._functions  # fmpy's ctypes functions (argtypes set), called directly
         self.get_real = fast["fmi2GetReal"]
@@ -402,10 +404,13 @@ class FmuInstance:
     def call(self, function: str, *args):
         """Call an fmpy ``FMU2Slave`` method; raise FmiCallFailed(function, status) on failure."""
         try:
-            return getattr(self.slave, function)(*args)
+            result = getattr(self.slave, function)(*args)
         except fmpy.fmi1.FMICallException as exc:
             self.note_failure(exc.status)
             raise FmiCallFailed(exc.function, exc.status) from None
+        if function == "exitInitializationMode":
+            self.initialized = True
+        return result
 
     def note_failure(self, status: int) -> None:
         """Remember an FMI status > warning: error/fatal restrict what may still be called."""
@@ -431,7 +436,10 @@ class FmuInstance:
                 self.call("setString", vrs, [str(v) for v in vals])
 
     def close(self, abandon: bool = False) -> None:
-        """Terminate (unless failed) and free the instance (library stays loaded); never raises.
+        """Terminate (if initialized and not failed) and free the instance (library stays
+        loaded); never raises. An instance still in initialization mode (another component
+        failed first) is freed without fmi2Terminate, which FMI 2.0 allows only after
+        initialization.
 
         With ``abandon`` (or after fmi2Fatal) nothing is called: FMI 2.0 forbids every further
         call after fmi2Fatal, for all instances of that FMU (and pythonfmu 0.7 would release its
@@ -443,7 +451,7 @@ class FmuInstance:
         if abandon or self.fatal:
             _log_targets.pop(self._log_id, None)
             return
-        if not self.failed:
+        if self.initialized and not self.failed:
             try:
                 self.slave.terminate()
             except Exception:  # noqa: BLE001 - cleanup must go on; the FMU's log has the cause

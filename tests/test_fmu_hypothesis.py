@@ -2,7 +2,8 @@
 
 Property: no call crashes the process or returns fmi2Fatal for valid parameters; fmi2Error comes
 exactly from refused calls (an input set to a non-finite or out-of-bound value, a doStep before
-initialization or with a bad h; the FMUs carry the status shim); no call returns a non-finite
+initialization or with a bad h, and any call out of the FMI 2.0 state machine's order -- a small
+reference model of it in this file says which; the FMUs carry the status shim); no call returns a non-finite
 output with fmi2OK; a discarded doStep leaves the outputs as they were. Inputs are random floats over the whole double range, 10 % of them non-finite; steps
 include 0, tiny, huge and non-finite sizes; sequences mix calls before and after initialization
 and FMU-state snapshots/restores.
@@ -78,6 +79,9 @@ def _case_hypothesis(path, kind, max_examples):
         st.tuples(st.just("snapshot")),
         st.tuples(st.just("restore")),
     )
+    # rarely, a call out of the normal order (the FMI 2.0 state machine is the reference model)
+    order_op = st.tuples(st.sampled_from(["setup", "enter", "exit", "terminate"]))
+    op = st.one_of(op, op, op, op, order_op)
 
     def check_get(where):
         status, values = host.get_many(outputs)
@@ -106,24 +110,29 @@ def _case_hypothesis(path, kind, max_examples):
         snapshots = []
         t = 0.0
 
-        def play(ops, initialized):
+        # reference model of the FMI 2.0 Co-Simulation state machine: the expected phase
+        phase = {"now": "initializationMode"}
+
+        def play(ops):
             nonlocal t
             for o in ops:
+                now = phase["now"]
+                initialized = now in ("stepComplete", "terminated")
                 if o[0] == "set":
                     names, values = zip(*o[1])
                     bound = INPUT_BOUND[kind]
-                    refused = any(not (-bound <= v <= bound) for v in values)
+                    refused = now == "terminated" or any(not (-bound <= v <= bound) for v in values)
                     status = host.set_many(list(names), list(values))
-                    assert status == (ERROR if refused else OK), (status, values, host.log[-3:])
+                    assert status == (ERROR if refused else OK), (status, now, values, host.log[-3:])
                     stats["calls"] += 1
                     stats["status"][status] = stats["status"].get(status, 0) + 1
                 elif o[0] == "step":
                     before_step = check_get("before step")
                     status = run("DoStep", t, o[1], 1)
-                    wrong_call = not initialized or not (0.0 <= o[1] < math.inf)
-                    assert status == ERROR if wrong_call else status in (OK, DISCARD), (status, host.log[-3:])
+                    wrong_call = now != "stepComplete" or not (0.0 <= o[1] < math.inf)
+                    assert status == ERROR if wrong_call else status in (OK, DISCARD), (status, now, host.log[-3:])
                     after_step = check_get("after step")
-                    if status == DISCARD and kind == "plant":  # state (q, qd, ee) unchanged
+                    if status != OK and kind == "plant":  # state (q, qd, ee) unchanged
                         keep = [i for i, name in enumerate(outputs) if not name.startswith("qdd")]
                         assert [after_step[i] for i in keep] == [before_step[i] for i in keep]
                     if status == OK:
@@ -133,10 +142,21 @@ def _case_hypothesis(path, kind, max_examples):
                 elif o[0] == "snapshot" and initialized:
                     state = ctypes.c_void_p()
                     assert run("GetFMUstate", ctypes.byref(state)) == OK
-                    snapshots.append((state, t))
+                    snapshots.append((state, t, now))
                 elif o[0] == "restore" and snapshots:
-                    state, t = snapshots[-1]
+                    state, t, phase["now"] = snapshots[-1]
                     assert run("SetFMUstate", state) == OK, host.log[-3:]
+                elif o[0] in ("setup", "enter", "exit", "terminate"):
+                    function, allowed, after = {
+                        "setup": ("SetupExperiment", "instantiated", None),
+                        "enter": ("EnterInitializationMode", "instantiated", "initializationMode"),
+                        "exit": ("ExitInitializationMode", "initializationMode", "stepComplete"),
+                        "terminate": ("Terminate", "stepComplete", "terminated")}[o[0]]
+                    args = (0, 0.0, t, 0, 0.0) if o[0] == "setup" else ()
+                    status = run(function, *args)
+                    assert status == (OK if now == allowed else ERROR), (o[0], now, status, host.log[-3:])
+                    if status == OK and after is not None:
+                        phase["now"] = after
 
         assert run("EnterInitializationMode") == OK
         names, values = [], []
@@ -150,10 +170,12 @@ def _case_hypothesis(path, kind, max_examples):
         assert host.set_many(names, values) == OK
         if "mode" in params:
             assert host.set("mode", params["mode"]) == OK
-        play(before, False)
-        assert run("ExitInitializationMode") == OK, host.log[-3:]
-        play(after, True)
-        for state, _ in snapshots:
+        play(before)
+        if phase["now"] == "initializationMode":
+            assert run("ExitInitializationMode") == OK, host.log[-3:]
+            phase["now"] = "stepComplete"
+        play(after)
+        for state, _, _ in snapshots:
             host.call("FreeFMUstate", ctypes.byref(state))
 
     prop()

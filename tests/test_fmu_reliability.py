@@ -43,6 +43,25 @@ OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 #      ("enter", {name: value}) = setup + enter + set; ("exit",); ("step", t, h);
 #      ("set", name, value) / ("seti", name, value); ("get", name); ("getvr", vr); ("setvr", vr, value);
 #      ("geti", name); ("garbage_state",); ("setup",), ("enterim",), ("terminate",): that call alone.
+def _order_cases(input_name):
+    """Calls out of the FMI 2.0 state machine's order: setup -> enter -> exit -> doStep ... -> terminate."""
+    return [
+        ("enterInitializationMode twice", [("enter", {}), ("enterim",)], (ERROR, FATAL),
+         "fmi2EnterInitializationMode in state initializationMode"),
+        ("exitInitializationMode without enterInitializationMode", [("setup",), ("exit",)], (ERROR, FATAL),
+         "fmi2ExitInitializationMode in state instantiated"),
+        ("setupExperiment after initialization", [("init", {}), ("setup",)], (ERROR, FATAL),
+         "fmi2SetupExperiment in state stepComplete"),
+        ("terminate before initialization", [("setup",), ("terminate",)], (ERROR, FATAL),
+         "fmi2Terminate in state instantiated"),
+        ("doStep after terminate", [("init", {}), ("terminate",), ("step", 0.0, 1e-3)], (ERROR, DISCARD),
+         "after fmi2Terminate"),
+        ("setReal after terminate", [("init", {}), ("terminate",), ("set", input_name, 0.1)], (ERROR, FATAL),
+         "fmi2SetReal in state terminated"),
+        ("getReal after terminate (allowed)", [("init", {}), ("terminate",), ("get", "q[1]")], (OK, OK), None),
+    ]
+
+
 PLANT_CASES = [
     ("mass factor negative", [("enter", {"mass_factor[2]": -1.0}), ("exit",)], (ERROR, FATAL), "mass_factor[2] = -1.0"),
     ("mass factor zero", [("enter", {"mass_factor[1]": 0.0}), ("exit",)], (ERROR, FATAL), "mass_factor[1] = 0.0"),
@@ -88,20 +107,7 @@ PLANT_CASES = [
     ("retry with a small step after blow-up", [("init", {"max_substep": 1.0}), ("set", "tau[1]", 1e9),
                                                ("step", 0.0, 1.0), ("step", 0.0, 1e-6)], (OK, OK), None),
     ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL), "not readable"),
-    # call order (FMI 2.0 state machine): setup -> enter -> exit -> doStep ... -> terminate
-    ("enterInitializationMode twice", [("enter", {}), ("enterim",)], (ERROR, FATAL),
-     "fmi2EnterInitializationMode in state initializationMode"),
-    ("exitInitializationMode without enterInitializationMode", [("setup",), ("exit",)], (ERROR, FATAL),
-     "fmi2ExitInitializationMode in state instantiated"),
-    ("setupExperiment after initialization", [("init", {}), ("setup",)], (ERROR, FATAL),
-     "fmi2SetupExperiment in state stepComplete"),
-    ("terminate before initialization", [("setup",), ("terminate",)], (ERROR, FATAL),
-     "fmi2Terminate in state instantiated"),
-    ("doStep after terminate", [("init", {}), ("terminate",), ("step", 0.0, 1e-3)], (ERROR, DISCARD),
-     "after fmi2Terminate"),
-    ("setReal after terminate", [("init", {}), ("terminate",), ("set", "tau[1]", 0.1)], (ERROR, FATAL),
-     "fmi2SetReal in state terminated"),
-    ("getReal after terminate (allowed)", [("init", {}), ("terminate",), ("get", "q[1]")], (OK, OK), None),
+    *_order_cases("tau[1]"),
 ]
 
 CONTROLLER_CASES = [
@@ -137,20 +143,7 @@ CONTROLLER_CASES = [
     ("retry after q nan replaced", [("init", {}), ("set", "q[1]", NAN), ("step", 0.0, 1e-3),
                                     ("set", "q[1]", 0.2), ("step", 0.0, 1e-3)], (OK, OK), None),
     ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL), "not readable"),
-    # call order (FMI 2.0 state machine): setup -> enter -> exit -> doStep ... -> terminate
-    ("enterInitializationMode twice", [("enter", {}), ("enterim",)], (ERROR, FATAL),
-     "fmi2EnterInitializationMode in state initializationMode"),
-    ("exitInitializationMode without enterInitializationMode", [("setup",), ("exit",)], (ERROR, FATAL),
-     "fmi2ExitInitializationMode in state instantiated"),
-    ("setupExperiment after initialization", [("init", {}), ("setup",)], (ERROR, FATAL),
-     "fmi2SetupExperiment in state stepComplete"),
-    ("terminate before initialization", [("setup",), ("terminate",)], (ERROR, FATAL),
-     "fmi2Terminate in state instantiated"),
-    ("doStep after terminate", [("init", {}), ("terminate",), ("step", 0.0, 1e-3)], (ERROR, DISCARD),
-     "after fmi2Terminate"),
-    ("setReal after terminate", [("init", {}), ("terminate",), ("set", "q[1]", 0.1)], (ERROR, FATAL),
-     "fmi2SetReal in state terminated"),
-    ("getReal after terminate (allowed)", [("init", {}), ("terminate",), ("get", "q[1]")], (OK, OK), None),
+    *_order_cases("q[1]"),
 ]
 
 

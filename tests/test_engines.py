@@ -694,3 +694,16 @@ def test_open_loop_pinocchio_with_friction_matches_our_plant_integrator():
     assert max_error(pq, ours) <= 1e-8
     frictionless = trajectories("neuroarm3", "open")[1]
     assert max_error(ours, frictionless) > 1e-3  # the friction really changed the motion
+
+
+def test_pinocchio_identity_fast_path_equals_the_mapped_path():
+    """NeuroArm-3's coordinates are Pinocchio's own: ABA is called on them directly; the general
+    mapping (configuration / velocity vectors) gives the same accelerations."""
+    path, tip = ROBOTS["neuroarm3"]
+    fast = PinocchioEngine(path, tip=tip)
+    mapped = PinocchioEngine(path, tip=tip)
+    assert fast._identity
+    mapped._identity = False
+    assert not PinocchioEngine(*ROBOTS["scara"])._identity  # a continuous joint: cos/sin coordinates
+    for q, qd, tau in random_states(3, 5, seed=11):
+        np.testing.assert_array_equal(fast.forward_dynamics(q, qd, tau), mapped.forward_dynamics(q, qd, tau))

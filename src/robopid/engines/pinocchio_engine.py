@@ -105,6 +105,10 @@ class PinocchioEngine(EngineBase):
         self._cir_ours = np.array([i for i, j in enumerate(joints) if j.nq == 2], dtype=int)
         self._cir_q = np.array([j.idx_q for j in joints if j.nq == 2], dtype=int)
         self._neutral = pin.neutral(model)
+        # our coordinates are Pinocchio's own (1-DOF joints with nq = 1, in our order): no mapping
+        identity = np.arange(self.n)
+        self._identity = (model.nq == self.n and not self._cir_ours.size
+                          and np.array_equal(self._lin_q, identity) and np.array_equal(self._v_index, identity))
         self._nominal_inertias = [pin.Inertia(model.inertias[j]) for j in self._ids]
         self._tool_frame = model.getFrameId(self.tool_name, pin.FrameType.BODY)
         if self._tool_frame >= len(model.frames):
@@ -145,6 +149,8 @@ class PinocchioEngine(EngineBase):
     def _acceleration(self, q, qd, tau):
         if self._viscous.any() or self._coulomb.any():
             tau = tau + self.friction_torque(qd)
+        if self._identity:
+            return np.array(self._pin.aba(self.model, self.data, q, qd, tau))
         a = self._pin.aba(self.model, self.data, self.configuration(q), self._to_v(qd), self._to_v(tau))
         return np.asarray(a)[self._v_index].copy()
 

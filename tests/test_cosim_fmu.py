@@ -121,7 +121,7 @@ instance.slave.terminate = lambda: (calls.append("terminate"), terminate())[1]
 instance.call("setupExperiment", None, 0.0, 1.0)
 instance.call("enterInitializationMode")
 if sys.argv[2] == "exit":
-    instance.call("exitInitializationMode")
+    instance.exit_initialization_mode()
 instance.close()
 print("RESULT=" + json.dumps({"calls": calls, "log": list(instance.log_messages)}))
 """

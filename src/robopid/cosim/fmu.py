@@ -404,13 +404,15 @@ class FmuInstance:
     def call(self, function: str, *args):
         """Call an fmpy ``FMU2Slave`` method; raise FmiCallFailed(function, status) on failure."""
         try:
-            result = getattr(self.slave, function)(*args)
+            return getattr(self.slave, function)(*args)
         except fmpy.fmi1.FMICallException as exc:
             self.note_failure(exc.status)
             raise FmiCallFailed(exc.function, exc.status) from None
-        if function == "exitInitializationMode":
-            self.initialized = True
-        return result
+
+    def exit_initialization_mode(self) -> None:
+        """fmi2ExitInitializationMode (raises FmiCallFailed); afterwards :meth:`close` terminates."""
+        self.call("exitInitializationMode")
+        self.initialized = True
 
     def note_failure(self, status: int) -> None:
         """Remember an FMI status > warning: error/fatal restrict what may still be called."""

@@ -412,7 +412,7 @@ def simulate(
         algorithm.initialize_propagation()
         for instance in instances:
             current = instance.name
-            instance.call("exitInitializationMode")
+            instance.exit_initialization_mode()
         current = None
         plan = _RecordPlan(algorithm, recorder, descriptions, record)
         for obs in observers:

@@ -232,6 +232,7 @@ class EngineBase:
         self._mass_factors = np.ones(self.n)
         self._viscous = np.zeros(self.n)
         self._coulomb = np.zeros(self.n)
+        self._has_friction = False  # any coefficient non-zero (kept with them by set_friction)
         self._q = np.zeros(self.n)
         self._qd = np.zeros(self.n)
         self._tau = np.zeros(self.n)
@@ -286,6 +287,7 @@ class EngineBase:
             raise EngineError("friction coefficients must be >= 0: " + ", ".join(bad))
         self._apply_friction(b, fc)
         self._viscous, self._coulomb = b, fc
+        self._has_friction = bool(b.any() or fc.any())
         self._qdd = None
 
     @property

@@ -147,7 +147,7 @@ class PinocchioEngine(EngineBase):
         self.model.gravity.linear = gravity
 
     def _acceleration(self, q, qd, tau):
-        if self._viscous.any() or self._coulomb.any():
+        if self._has_friction:
             tau = tau + self.friction_torque(qd)
         if self._identity:
             return np.array(self._pin.aba(self.model, self.data, q, qd, tau))

@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import (INITIALIZATION_MODE, INSTANTIATED, POSITION_BOUND, STEP_COMPLETE, ArrayIOSlave,
+from .slave_base import (INITIALIZATION_MODE, POSITION_BOUND, STEP_COMPLETE, ArrayIOSlave,
                          FmuCallError, FmuParameterError, fmi_call)
 from .variables import MODES, controller_variables
 
@@ -211,11 +211,6 @@ class ControllerSlave(ArrayIOSlave):
         self._stale = True
 
     # -- FMI hooks ----------------------------------------------------------------------------
-    @fmi_call("fmi2SetupExperiment")
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.require_phase("fmi2SetupExperiment", INSTANTIATED)
-        self.time = float(start_time)
-
     @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
         self.require_phase("fmi2ExitInitializationMode", INITIALIZATION_MODE)

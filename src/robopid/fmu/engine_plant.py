@@ -23,13 +23,17 @@ import sys
 from pythonfmu.enums import Fmi2Status
 
 from .robot_json import joint_summary
-from .slave_base import (INITIALIZATION_MODE, INSTANTIATED, REQUIREMENTS, STEP_COMPLETE, FmuParameterError,
-                         FmuRequirementError, TableSlave, escape_log, fmi_call, missing_requirements,
-                         requirement_message)
+from .slave_base import (INITIALIZATION_MODE, PLANT_PARAMETER_CHECKS, REQUIREMENTS, STEP_COMPLETE,
+                         FmuParameterError, FmuRequirementError, TableSlave, escape_log, fmi_call,
+                         missing_requirements, requirement_message)
 from .variables import INTEGRATORS, MUJOCO_INTEGRATORS, engine_plant_variables
 
 #: File name of the robot's URDF inside an engine plant FMU's resources.
 URDF_FILE = "robot.urdf"
+#: The plant-contract parameter checks done by the slave (q0, qd0, gravity: by the engine).
+_CHECKED_HERE = tuple(c for c in PLANT_PARAMETER_CHECKS
+                      if c[0] in ("mass_factor", "viscous_friction", "coulomb_friction"))
+
 #: Python packages each engine needs: engine -> ((import name, minimum version, pip name), ...).
 ENGINE_REQUIREMENTS = {"pinocchio": (("pinocchio", "2.6", "pin"),), "mujoco": (("mujoco", "3.0", "mujoco"),)}
 #: robopid modules an engine plant imports (loaded at module import, see :func:`preload_engine_modules`).
@@ -116,17 +120,13 @@ class EnginePlantSlave(TableSlave):
         if key != self._engine_key:
             self._engine = create_engine(self.engine, self._urdf_path, chain=self._chain, **options)
             self._engine_key = key
-        problems = [f"parameter mass_factor[{i + 1}] = {value!r}; expected finite and > 0"
-                    for i, value in enumerate(self.values["mass_factor"]) if not (value > 0 and math.isfinite(value))]
-        for group in ("viscous_friction", "coulomb_friction"):
-            problems += [f"parameter {group}[{i + 1}] = {value!r}; expected finite and >= 0"
-                         for i, value in enumerate(self.values[group]) if not (value >= 0 and math.isfinite(value))]
+        problems = self.group_problems(_CHECKED_HERE)
         if problems:
             raise FmuParameterError(f"{len(problems)} invalid parameter value(s): " + "; ".join(problems))
         try:
             self._engine.set_friction(self.values["viscous_friction"], self.values["coulomb_friction"])
-        except ValueError as exc:  # EngineError: e.g. Coulomb friction on MuJoCo
-            raise FmuParameterError(f"parameter coulomb_friction: {exc}") from None
+        except ValueError as exc:  # EngineError: friction the engine cannot model (Coulomb on MuJoCo)
+            raise FmuParameterError(str(exc)) from None
         self._engine.set_mass_factors(self.values["mass_factor"])
         self._engine.set_gravity(self.values["gravity"])
         return self._engine
@@ -160,11 +160,6 @@ class EnginePlantSlave(TableSlave):
         self._stale = True
 
     # -- FMI hooks -----------------------------------------------------------------------------
-    @fmi_call("fmi2SetupExperiment")
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.require_phase("fmi2SetupExperiment", INSTANTIATED)
-        self.time = float(start_time)
-
     @fmi_call("fmi2ExitInitializationMode")
     def exit_initialization_mode(self):
         self.require_phase("fmi2ExitInitializationMode", INITIALIZATION_MODE)

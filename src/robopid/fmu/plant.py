@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import (OPTIONAL_REQUIREMENTS, POSITION_BOUND, TORQUE_BOUND, VELOCITY_BOUND,
-                         INITIALIZATION_MODE, INSTANTIATED, STEP_COMPLETE, ArrayIOSlave, FmuCallError,
+from .slave_base import (INITIALIZATION_MODE, OPTIONAL_REQUIREMENTS, PLANT_PARAMETER_CHECKS, POSITION_BOUND,
+                         STEP_COMPLETE, TORQUE_BOUND, VELOCITY_BOUND, ArrayIOSlave, FmuCallError,
                          FmuParameterError, fmi_call, missing_requirements)
 from .variables import INTEGRATORS, plant_variables
 
@@ -168,11 +168,6 @@ class PlantSlave(ArrayIOSlave):
         self._stale = True
 
     # -- FMI hooks -----------------------------------------------------------------------------
-    @fmi_call("fmi2SetupExperiment")
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.require_phase("fmi2SetupExperiment", INSTANTIATED)
-        self.time = float(start_time)
-
     def parameter_problems(self) -> list:
         """Every parameter value the plant cannot run with, as 'name = value; expected ...'."""
         problems = []
@@ -188,17 +183,7 @@ class PlantSlave(ArrayIOSlave):
             value = self.value(name)
             if not (value > 0 and math.isfinite(value)):
                 problems.append(f"parameter {name} = {value!r}; expected a finite value > 0")
-        checks = (("mass_factor", "finite and > 0", lambda v: v > 0 and math.isfinite(v)),
-                  ("viscous_friction", "finite and >= 0", lambda v: v >= 0 and math.isfinite(v)),
-                  ("coulomb_friction", "finite and >= 0", lambda v: v >= 0 and math.isfinite(v)),
-                  ("q0", f"finite with |q0| <= {POSITION_BOUND:g}", lambda v: abs(v) <= POSITION_BOUND),
-                  ("qd0", f"finite with |qd0| <= {VELOCITY_BOUND:g}", lambda v: abs(v) <= VELOCITY_BOUND),
-                  ("gravity", "finite", math.isfinite))
-        for group, expected, ok in checks:
-            for i, value in enumerate(self.values[group]):
-                if not ok(value):
-                    problems.append(f"parameter {group}[{i + 1}] = {value!r}; expected {expected}")
-        return problems
+        return problems + self.group_problems(PLANT_PARAMETER_CHECKS)
 
     def _prepare(self):
         """Check the parameters and derive what doStep needs from them."""

@@ -80,7 +80,7 @@ class FmuCallError(RobopidError, RuntimeError):
 
 
 #: The FMI 2.0 Co-Simulation states a slave tracks (standard, section 4.2.4), in order.
-INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE, TERMINATED = (
+PHASES = INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE, TERMINATED = (
     "instantiated", "initializationMode", "stepComplete", "terminated")
 
 #: Exceptions that mean "this call is refused" (fmi2Error through the shim), not "a bug".
@@ -93,6 +93,16 @@ POSITION_BOUND = 1e6
 VELOCITY_BOUND = 1e6
 #: Largest accepted |value| of a torque input (N.m or N).
 TORQUE_BOUND = 1e9
+
+#: Per-joint parameter groups of the plant contract: (group, what is expected, check of a value).
+PLANT_PARAMETER_CHECKS = (
+    ("mass_factor", "finite and > 0", lambda v: v > 0 and math.isfinite(v)),
+    ("viscous_friction", "finite and >= 0", lambda v: v >= 0 and math.isfinite(v)),
+    ("coulomb_friction", "finite and >= 0", lambda v: v >= 0 and math.isfinite(v)),
+    ("q0", f"finite with |q0| <= {POSITION_BOUND:g}", lambda v: abs(v) <= POSITION_BOUND),
+    ("qd0", f"finite with |qd0| <= {VELOCITY_BOUND:g}", lambda v: abs(v) <= VELOCITY_BOUND),
+    ("gravity", "finite", math.isfinite),
+)
 
 #: Instances an exception left (see :func:`fatal_error`): kept alive for the rest of the process.
 _FATAL_REFS = []
@@ -327,6 +337,12 @@ class TableSlave(Fmi2Slave):
         """True once fmi2ExitInitializationMode succeeded (also after fmi2Terminate)."""
         return self.phase is STEP_COMPLETE or self.phase is TERMINATED
 
+    def group_problems(self, checks) -> list:
+        """'parameter group[i] = value; expected ...' for every value failing its check in
+        ``checks`` ((group, expected, ok) tuples, e.g. :data:`PLANT_PARAMETER_CHECKS`)."""
+        return [f"parameter {group}[{i + 1}] = {value!r}; expected {expected}"
+                for group, expected, ok in checks for i, value in enumerate(self.values[group]) if not ok(value)]
+
     def require_phase(self, function: str, *allowed) -> None:
         """Raise FmuCallError (a refusal) unless the FMI state is one of ``allowed``."""
         if self.phase not in allowed:
@@ -485,6 +501,11 @@ class TableSlave(Fmi2Slave):
     def set_string(self, vrs, values):
         self._set_checked(vrs, values, "String", "fmi2SetString")
 
+    @fmi_call("fmi2SetupExperiment")
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.require_phase("fmi2SetupExperiment", INSTANTIATED)
+        self.time = float(start_time)
+
     @fmi_call("fmi2EnterInitializationMode")
     def enter_initialization_mode(self):
         self.require_phase("fmi2EnterInitializationMode", INSTANTIATED)
@@ -543,11 +564,10 @@ class TableSlave(Fmi2Slave):
                                     f"does not match this FMU")
             store[:] = values
         phase = state.get("phase", STEP_COMPLETE if state["initialized"] else INSTANTIATED)
-        phases = (INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE, TERMINATED)
-        if phase not in phases:
+        if phase not in PHASES:
             raise FmuStateError(f"{self.instance_name}: FMU state with phase {phase!r}; expected one of "
-                                f"{', '.join(phases)}")
-        self.phase = phases[phases.index(phase)]  # the module's own string objects (compared with 'is')
+                                f"{', '.join(PHASES)}")
+        self.phase = PHASES[PHASES.index(phase)]  # the module's own string objects (compared with 'is')
         self.time = float(state["time"])
         self._refused.clear()
         self.restore_internal_state(state["internal"])

@@ -38,12 +38,11 @@ _CHILD = textwrap.dedent(
     import os, sys
     import numpy as np
     case, src, out = sys.argv[1], sys.argv[2], sys.argv[3]
-    if case == "fmpy":                      # fmpy's own SSP loop, parameters from the SSD binding
-        from fmpy.ssp.ssd import read_ssd
+    if case == "fmpy":                      # fmpy's own SSP loop, given the archive's parameter set
+        from fmpy.ssp.ssd import read_ssv
         from fmpy.ssp.simulation import simulate_ssp
-        ssd = read_ssd(src, validate=True)
-        pset = ssd.system.parameterBindings[0].parameterValues[0]
-        from robopid.ssp import read_ssp
+        from robopid.ssp import PARAMETER_SET_FILE, read_ssp
+        pset = read_ssv(src, resource=PARAMETER_SET_FILE)
         exp = read_ssp(src).experiment
         r = simulate_ssp(src, start_time=exp.start_s, stop_time=exp.stop_s, step_size=exp.step_size_s,
                          parameter_set=pset)
@@ -72,8 +71,7 @@ _CHILD = textwrap.dedent(
         system, experiment = build_system(resolved, sys.argv[4])
         r = simulate(system, experiment, record=list(resolved.record))
         np.save(out, r.to_structured())
-    sys.stdout.flush()
-    os._exit(0)   # fmpy's own loop does not release pythonfmu's static state: skip exit handlers
+    sys.stdout.flush()   # and a normal exit: the status shim leaves nothing for exit time
     """
 )
 
@@ -128,9 +126,22 @@ def test_archive_passes_fmpy_ssd_schema_validation_and_holds_the_fmus(fig6_ssp):
     assert set(comps) == {"plant", "controller", "stimuli"}
     plant = {c.name: c.kind for c in comps["plant"].connectors}
     assert plant["tau[1]"] == "input" and plant["q[2]"] == "output" and plant["mass_factor[1]"] == "parameter"
-    params = {p.name: float(p.value) for p in ssd.system.parameterBindings[0].parameterValues[0].parameters}
-    assert params["plant.mass_factor[2]"] == 1.1 and params["controller.lambda"] == 0.1
-    assert params["controller.q_ref[3]"] == 1.0  # constant stimulus -> start-value binding
+    # component-level bindings, names without the prefix (libcosim applies these), one named set each
+    assert not ssd.system.parameterBindings
+    own = {name: {p.name: float(p.value) for p in comps[name].parameterBindings[0].parameterValues[0].parameters}
+           for name in ("plant", "controller")}
+    assert {comps[n].parameterBindings[0].parameterValues[0].name for n in own} == {"+10%"}
+    assert own["plant"]["mass_factor[2]"] == 1.1 and own["controller"]["lambda"] == 0.1
+    assert own["controller"]["q_ref[3]"] == 1.0  # constant stimulus -> start-value binding
+    # the same values for the whole system, names component.variable, in the archive's .ssv (for fmpy)
+    from fmpy.ssp.ssd import read_ssv
+
+    from robopid.ssp import PARAMETER_SET_FILE
+
+    whole = read_ssv(str(fig6_ssp), resource=PARAMETER_SET_FILE, validate=True)
+    assert whole.name == "+10%"
+    assert {p.name: float(p.value) for p in whole.parameters} == {
+        f"{comp}.{name}": value for comp, values in own.items() for name, value in values.items()}
     assert "q_ref[3]" not in {c.name for c in comps["controller"].connectors}  # fmpy would overwrite it
     ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
           "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
@@ -298,22 +309,23 @@ def test_read_ssp_errors_name_the_file(tmp_path):
 
 
 def test_read_ssp_takes_ssv_files_and_component_bindings(fig6_ssp, tmp_path):
-    """The same values bound from a .ssv file (system level) and a component-level binding."""
+    """An archive of the older layout: the values bound at system level from a .ssv file (names
+    component.variable), plus one component-level binding, which wins where both bind."""
     import re
 
-    from robopid.ssp import read_ssp
+    from robopid.ssp import PARAMETER_SET_FILE, read_ssp
 
     with zipfile.ZipFile(fig6_ssp) as z:
         members = {n: z.read(n) for n in z.namelist()}
     ssd = members["SystemStructure.ssd"].decode()
-    pset = re.search(r"<ssv:ParameterSet.*?</ssv:ParameterSet>", ssd, re.S).group(0)
-    pset_no_lambda = pset.replace('<ssv:Parameter name="controller.lambda"><ssv:Real value="0.1"/></ssv:Parameter>', "")
-    assert pset_no_lambda != pset
-    ssv = ('<?xml version="1.0" encoding="UTF-8"?>\n'
-           + pset_no_lambda.replace("<ssv:ParameterSet ", '<ssv:ParameterSet xmlns:ssv='
-                                    '"http://ssp-standard.org/SSP1/SystemStructureParameterValues" ', 1))
-    binding = re.search(r"<ssd:ParameterBinding>.*?</ssd:ParameterBinding>", ssd, re.S).group(0)
-    ssd = ssd.replace(binding, '<ssd:ParameterBinding source="resources/variant.ssv"/>')
+    ssd, removed = re.subn(r"\s*<ssd:ParameterBindings>.*?</ssd:ParameterBindings>", "", ssd, flags=re.S)
+    assert removed == 2  # plant and controller
+    ssv = members.pop(PARAMETER_SET_FILE).decode()
+    ssv_no_lambda = ssv.replace('<ssv:Parameter name="controller.lambda"><ssv:Real value="0.1"/></ssv:Parameter>', "")
+    assert ssv_no_lambda != ssv
+    system_binding = ('<ssd:ParameterBindings><ssd:ParameterBinding source="resources/variant.ssv"/>'
+                      '</ssd:ParameterBindings>')
+    ssd = ssd.replace('<ssd:System name="root">', '<ssd:System name="root">' + system_binding, 1)
     comp_binding = ('<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
                     '<ssv:ParameterSet version="1.0" name="c"><ssv:Parameters>'
                     '<ssv:Parameter name="lambda"><ssv:Real value="0.25"/></ssv:Parameter>'
@@ -322,7 +334,7 @@ def test_read_ssp_takes_ssv_files_and_component_bindings(fig6_ssp, tmp_path):
     ssd = re.sub(r'(<ssd:Component name="controller"[^>]*>\s*<ssd:Connectors>.*?</ssd:Connectors>)',
                  lambda m: m.group(1) + comp_binding, ssd, count=1, flags=re.S)
     members["SystemStructure.ssd"] = ssd.encode()
-    members["resources/variant.ssv"] = ssv.encode()
+    members["resources/variant.ssv"] = ssv_no_lambda.encode()
     out = tmp_path / "ssv.ssp"
     with zipfile.ZipFile(out, "w") as z:
         for name, data in members.items():

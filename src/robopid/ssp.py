@@ -5,10 +5,16 @@
 * ``SystemStructure.ssd`` — one ``ssd:Component`` per FMU (the FMU files under ``resources/``),
   connectors with their type and unit (``ssd:Units`` with the SI base-unit exponents), one
   ``ssd:Connection`` per scalar connection (``ssc:LinearTransformation factor/offset`` where the
-  scenario gives a gain or offset), one system-level ``ssd:ParameterBinding`` with the variant's
-  values inline (``ssd:ParameterValues/ssv:ParameterSet``, names ``component.variable``), and
-  ``ssd:DefaultExperiment startTime/stopTime`` with a ``org.robopid.experiment`` annotation that
-  holds what SSP 1.0 has no attribute for (step size, coupling scheme, recorded names).
+  scenario gives a gain or offset), on each component an ``ssd:ParameterBinding`` with the
+  variant's parameters and start values inline (``ssd:ParameterValues/ssv:ParameterSet`` named
+  after the variant, names without the component prefix: what libcosim and other C/C++ engines
+  apply), the same set for the whole system in ``resources/parameters.ssv`` (names
+  ``component.variable``: fmpy's ``simulate_ssp(..., parameter_set=read_ssv(archive,
+  "resources/parameters.ssv"))``), and ``ssd:DefaultExperiment startTime/stopTime`` with a
+  ``org.robopid.experiment`` annotation that holds what SSP 1.0 has no attribute for (step size,
+  coupling scheme, recorded names) and the Open Simulation Platform's ``osp:FixedStepAlgorithm``
+  annotation (its ``baseStepSize``, read by libcosim). Archives of earlier versions bound the
+  values at system level (names ``component.variable``); :func:`read_ssp` reads both.
 * Stimuli: a ``constant`` stimulus becomes a start-value binding of its input.  Time-varying
   stimuli (step, ramp, sine, table) cannot be written in plain SSP; they become outputs of a
   generated pythonfmu source FMU ``resources/RobopidStimuli.fmu`` (component ``stimuli``) connected
@@ -59,12 +65,17 @@ __all__ = [
     "simulate_fmpy_semantics",
     "container_fmu",
     "STIMULUS_COMPONENT",
+    "PARAMETER_SET_FILE",
 ]
 
 STIMULUS_COMPONENT = "stimuli"
 _STIM_MODEL = "RobopidStimuli"
 _ANNOTATION_TYPE = "org.robopid.experiment"
 _NS_ROBOPID = "urn:robopid:ssp:1"
+#: The Open Simulation Platform's SSP annotations (libcosim reads its fixed step from them).
+_NS_OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+#: The whole system's parameter set in the archive, names ``component.variable`` (for fmpy).
+PARAMETER_SET_FILE = "resources/parameters.ssv"
 _NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -313,6 +324,7 @@ def export_ssp(scenario, out, variant: str | None = None) -> Path:
         tmp_out = out.with_name(out.name + ".tmp")
         with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("SystemStructure.ssd", ssd)
+            z.writestr(PARAMETER_SET_FILE, _ssv_xml(label, bindings))
             for comp in system.components:
                 z.write(comp.fmu_path, f"resources/{comp.name}.fmu")
             if stim_fmu is not None:
@@ -331,6 +343,26 @@ def _connector(name: str, kind: str, var) -> str:
     else:
         body = f"<ssc:{type_name}/>"
     return f'          <ssd:Connector name={quoteattr(name)} kind="{kind}">{body}</ssd:Connector>\n'
+
+
+def _parameter_set_xml(label: str, bound: dict, indent: str) -> str:
+    """An ``ssv:ParameterSet`` named ``label`` of ``{name: (type, value)}``."""
+    rows = []
+    for ref, (type_name, value) in bound.items():
+        t = "Integer" if type_name == "Enumeration" else type_name
+        rows.append(f'{indent}    <ssv:Parameter name={quoteattr(ref)}><ssv:{t} '
+                    f'value={quoteattr(_fmt_value(type_name, value))}/></ssv:Parameter>\n')
+    return (f'{indent}<ssv:ParameterSet version="1.0" name={quoteattr(label)}>\n{indent}  <ssv:Parameters>\n'
+            + "".join(rows) + f"{indent}  </ssv:Parameters>\n{indent}</ssv:ParameterSet>\n")
+
+
+def _ssv_xml(label: str, bindings: dict) -> str:
+    """The whole system's set as a stand-alone ``.ssv`` file, names ``component.variable``:
+    what fmpy's ``simulate_ssp(..., parameter_set=read_ssv(archive, PARAMETER_SET_FILE))`` applies."""
+    body = _parameter_set_xml(label, bindings, "")
+    head, _, rest = body.partition(">")
+    return ('<?xml version="1.0" encoding="UTF-8"?>\n'
+            + head.replace("<ssv:ParameterSet", f'<ssv:ParameterSet xmlns:ssv="{_NS["ssv"]}"', 1) + ">" + rest)
 
 
 def _ssd_xml(name, system, descriptions, connections, bindings, experiment, record, every, stim_desc, label) -> str:
@@ -363,7 +395,15 @@ def _ssd_xml(name, system, descriptions, connections, bindings, experiment, reco
             lines.append(_connector(var.name, kind, var))
             if var.type == "Real" and var.unit:
                 units.add(var.unit)
-        lines.append("        </ssd:Connectors>\n      </ssd:Component>\n")
+        lines.append("        </ssd:Connectors>\n")
+        own = {ref.split(".", 1)[1]: bound for ref, bound in bindings.items() if ref.split(".", 1)[0] == cname}
+        if own:  # component-level, names without the prefix: what libcosim and most C/C++ readers apply
+            lines.append("        <ssd:ParameterBindings>\n          <ssd:ParameterBinding>\n"
+                         "            <ssd:ParameterValues>\n"
+                         + _parameter_set_xml(label, own, "              ")
+                         + "            </ssd:ParameterValues>\n          </ssd:ParameterBinding>\n"
+                         "        </ssd:ParameterBindings>\n")
+        lines.append("      </ssd:Component>\n")
     conn_lines = []
     for c in connections:
         se, sc_ = c.source.split(".", 1)
@@ -376,10 +416,6 @@ def _ssd_xml(name, system, descriptions, connections, bindings, experiment, reco
             conn_lines.append(f'      <ssd:Connection {attrs} suppressUnitConversion="true">'
                               f'<ssc:LinearTransformation factor="{factor!r}" offset="{float(c.offset)!r}"/>'
                               "</ssd:Connection>\n")
-    params = []
-    for ref, (type_name, value) in bindings.items():
-        t = "Integer" if type_name == "Enumeration" else type_name
-        params.append(f'            <ssv:Parameter name={quoteattr(ref)}><ssv:{t} value={quoteattr(_fmt_value(type_name, value))}/></ssv:Parameter>\n')
     unit_lines = []
     for unit in sorted(units):
         base = _base_unit(unit)
@@ -394,23 +430,22 @@ def _ssd_xml(name, system, descriptions, connections, bindings, experiment, reco
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         f'<ssd:SystemStructureDescription xmlns:ssd="{_NS["ssd"]}" xmlns:ssc="{_NS["ssc"]}" '
-        f'xmlns:ssv="{_NS["ssv"]}" version="1.0" name={quoteattr(name)} '
+        f'xmlns:ssv="{_NS["ssv"]}" xmlns:osp="{_NS_OSP}" version="1.0" name={quoteattr(name)} '
         f'description={quoteattr(f"robopid scenario {name}, variant {label}")} generationTool="robopid">\n'
         f'  <ssd:System name="root">\n'
-        f'    <ssd:ParameterBindings>\n      <ssd:ParameterBinding>\n        <ssd:ParameterValues>\n'
-        f'          <ssv:ParameterSet version="1.0" name={quoteattr(label)}>\n          <ssv:Parameters>\n'
-        + "".join(params)
-        + "          </ssv:Parameters>\n          </ssv:ParameterSet>\n        </ssd:ParameterValues>\n"
-        "      </ssd:ParameterBinding>\n    </ssd:ParameterBindings>\n"
         "    <ssd:Elements>\n" + "".join(lines) + "    </ssd:Elements>\n"
         + ("    <ssd:Connections>\n" + "".join(conn_lines) + "    </ssd:Connections>\n" if conn_lines else "")
         + "  </ssd:System>\n"
         + ("  <ssd:Units>\n" + "".join(unit_lines) + "  </ssd:Units>\n" if unit_lines else "")
         + f'  <ssd:DefaultExperiment startTime="{experiment.start_s!r}" stopTime="{experiment.stop_s!r}">\n'
-        f'    <ssd:Annotations><ssc:Annotation type="{_ANNOTATION_TYPE}">'
+        f'    <ssd:Annotations>\n      <ssc:Annotation type="{_ANNOTATION_TYPE}">'
         f'<robopid:Experiment xmlns:robopid="{_NS_ROBOPID}" stepSize="{experiment.step_size_s!r}" '
         f'algorithm="{scheme}" variant={quoteattr(label)} recordEvery="{int(every)}" '
-        f"record={quoteattr(rec)}/></ssc:Annotation></ssd:Annotations>\n"
+        f'parameterSet="{PARAMETER_SET_FILE}" record={quoteattr(rec)}/></ssc:Annotation>\n'
+        # libcosim's fixed-step master: it reads the step from here (a Jacobi scheme)
+        f'      <ssc:Annotation type="com.opensimulationplatform"><osp:Algorithm>'
+        f'<osp:FixedStepAlgorithm baseStepSize="{experiment.step_size_s!r}"/></osp:Algorithm></ssc:Annotation>\n'
+        "    </ssd:Annotations>\n"
         "  </ssd:DefaultExperiment>\n"
         "</ssd:SystemStructureDescription>\n"
     )
@@ -593,6 +628,10 @@ def read_ssp(path, step_size_s: float | None = None, scheme=None) -> SspSystem:
             every = int(ann.get("recordEvery", 1))
             record = tuple(ann.get("record", "").split()) or None
             variant = ann.get("variant", variant)
+        osp = exp.find(f"ssd:Annotations/ssc:Annotation[@type='com.opensimulationplatform']/"
+                       f"{{{_NS_OSP}}}Algorithm/{{{_NS_OSP}}}FixedStepAlgorithm", _NS)
+        if step is None and osp is not None and osp.get("baseStepSize"):
+            step = float(osp.get("baseStepSize"))
     if step_size_s is not None:
         step = float(step_size_s)
     if step is None:

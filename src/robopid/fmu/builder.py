@@ -26,6 +26,7 @@ from pathlib import Path
 
 from ..errors import RobopidError, RobotDescriptionError
 from .model_description import rewrite_fmu
+from .python_record import RECORD_NAME, PythonRecordError, running_python_record
 from .robot_json import chain_to_dict, chain_to_json, joint_summary
 from .slave_base import ROBOT_FILE, requirements_txt
 from .variables import controller_variables, engine_plant_variables, plant_variables
@@ -318,9 +319,11 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
 
         warnings.warn(note, RuntimeWarning, stacklevel=2)  # one message: shown once per process
     version = _version()
+    record = None if shim is None else _python_record_text(name)
     rewrite_fmu(
         fmu, table,
-        files=None if shim is None else (lambda entries: shim_entries(entries, name, shim)),
+        files=None if shim is None else (lambda entries: {**shim_entries(entries, name, shim),
+                                                         f"resources/{RECORD_NAME}": record}),
         description=(f"{name}: " + (f"{ENGINE_PLANTS[engine][0]} dynamics of the robot " if engine else
                                     "Rodrigues-approach dynamics of the robot "
                                     if kind == "plant" else
@@ -330,6 +333,23 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
         generation_tool=f"robopid {version} (pythonfmu {_pythonfmu_version()})",
         default_experiment=DEFAULT_EXPERIMENT)
     return Path(fmu)
+
+
+def _python_record_text(name: str) -> bytes:
+    """``resources/robopid_python.cfg`` of an FMU built now: the building interpreter's record
+    (what the status shim starts in a host without Python)."""
+    import warnings
+
+    try:
+        record = running_python_record()
+    except PythonRecordError as exc:
+        raise FmuBuildError(f"building {name}.fmu: {exc}") from exc
+    if record.library is None:
+        warnings.warn(f"{record.executable} has no shared libpython: the FMUs work in Python hosts; for hosts "
+                      f"without Python run 'robopid fmu-env FMU --python PY' with a Python that has one",
+                      RuntimeWarning, stacklevel=3)
+    return record.text(f"written by robopid {_version()} when {name}.fmu was built; "
+                       f"'robopid fmu-env {name}.fmu --python PY' rewrites it").encode("utf-8")
 
 
 def _pythonfmu_version() -> str:

@@ -141,6 +141,12 @@ def _model_structure(variables, index) -> ET.Element:
     return node
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def rewrite_fmu(fmu_path, variables, files=None, **metadata) -> None:
     """Replace modelDescription.xml inside ``fmu_path`` by its completed version.
 
@@ -167,6 +173,7 @@ def rewrite_fmu(fmu_path, variables, files=None, **metadata) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
             for name, data in entries:
                 zout.writestr(name, xml if name == "modelDescription.xml" else data)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; an FMU is for other tools
         os.replace(tmp, fmu_path)
     except BaseException:
         os.unlink(tmp)

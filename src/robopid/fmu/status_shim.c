@@ -23,14 +23,46 @@
  * It also refuses, with fmi2Error, calls on a NULL or foreign component, and every call but
  * fmi2FreeInstance after the binary returned fmi2Fatal.
  *
+ * Python for hosts without one (docs/tool-import.md). pythonfmu's binary needs a running
+ * interpreter in the process but does not link libpython. Before the first fmi2Instantiate
+ * loads that binary, the shim checks whether the process has Python:
+ *   - an initialized interpreter (fmpy, a Python master or tool): it is used as it is;
+ *   - none: the shim reads a Python record (key = value lines: version, executable, home,
+ *     library, one "path" line per sys.path entry) from the first of
+ *       1. the file named by $ROBOPID_FMU_PYTHON,
+ *       2. $XDG_CONFIG_HOME/robopid/fmu-python.cfg (else ~/.config/robopid/fmu-python.cfg),
+ *       3. <resources>/PYTHON_RECORD, written when the FMU was built (robopid fmu-env
+ *          rewrites it for another Python),
+ *     loads that libpython globally, sets the interpreter's home and program name, ignores
+ *     the PYTHON* environment variables and the user site folder, starts it without signal
+ *     handlers (the host keeps SIGINT), sets sys.path to the record's paths and releases the
+ *     GIL, so that pythonfmu's binary finds the interpreter initialized and leaves it alone.
+ *     When none is usable, fmi2Instantiate returns NULL with one message saying what was
+ *     looked for and how to fix it.
+ * The interpreter lives as long as the process: it is never finalized (finalizing an
+ * interpreter with numba's threads and extension modules loaded is not safe), and libpython
+ * and the wrapped binary are never unloaded.
+ *
+ * Clean exit. pythonfmu's binary keeps a static shared_ptr<PyState> that its static destructor
+ * and its library destructor both release at exit (an abort, "corrupted double-linked list",
+ * whenever it is still set). The shim empties it through the binary's
+ * finalizePythonInterpreter() from an exit handler registered after the binary is loaded, so
+ * that handler runs before the binary's own exit code. The PyState never owns the interpreter
+ * (the host or the shim started it), so emptying it is harmless at any time.
+ *
  * Build: cc -shared -fPIC -O2 -fvisibility=hidden status_shim.c -ldl -o <modelIdentifier>.so
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <errno.h>
 #include <pthread.h>
+#include <pwd.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <wchar.h>
 
 #define EXPORT __attribute__((visibility("default")))
 #define SHIM_ABI 1
@@ -38,6 +70,10 @@
 #ifndef PYTHONFMU_BINARY
 #define PYTHONFMU_BINARY "pythonfmu-export.so"
 #endif
+#ifndef PYTHON_RECORD
+#define PYTHON_RECORD "robopid_python.cfg"
+#endif
+#define FIX_HINT "Fix: run 'robopid fmu-env <this FMU>.fmu --python /path/to/python3' (docs/tool-import.md)"
 
 /* ---- FMI 2.0 types (fmi2TypesPlatform.h / fmi2FunctionTypes.h, "default" platform) ---------- */
 typedef void *fmi2Component;
@@ -122,13 +158,311 @@ typedef struct {
 
 static Inner inner;
 static pthread_mutex_t inner_lock = PTHREAD_MUTEX_INITIALIZER;
-static char inner_problem[1536];
+static char inner_problem[4096];
 
-/* Load the wrapped binary from this library's folder; 0 on success, else inner_problem says why. */
-static int load_inner(void) {
+/* ---- Python for hosts without one ----------------------------------------------------------- */
+#define RECORD_MAX_PATHS 64
+#define RECORD_TEXT 1024
+typedef struct {
+    char source[RECORD_TEXT + 64]; /* the record file */
+    char version[32];         /* "3.11" */
+    char executable[RECORD_TEXT];
+    char home[RECORD_TEXT];   /* the interpreter's base prefix */
+    char library[RECORD_TEXT];
+    int n_paths;
+    char *paths[RECORD_MAX_PATHS]; /* sys.path */
+} PythonRecord;
+
+static void free_record(PythonRecord *r) {
+    for (int i = 0; i < r->n_paths; ++i) free(r->paths[i]);
+    r->n_paths = 0;
+}
+
+static char *strip(char *text) {
+    while (*text == ' ' || *text == '\t') ++text;
+    size_t n = strlen(text);
+    while (n > 0 && (text[n - 1] == '\n' || text[n - 1] == '\r' || text[n - 1] == ' ' || text[n - 1] == '\t'))
+        text[--n] = '\0';
+    return text;
+}
+
+static int copy_text(char *out, size_t size, const char *value) {
+    if (strlen(value) >= size) return -1;
+    memcpy(out, value, strlen(value) + 1);
+    return 0;
+}
+
+/* Read a Python record: 0 read, 1 no such file, -1 unusable (why says so). */
+static int read_record(const char *file, PythonRecord *r, char *why, size_t why_size) {
+    memset(r, 0, sizeof *r);
+    snprintf(r->source, sizeof r->source, "%.1080s", file);
+    FILE *f = fopen(file, "r");
+    if (f == NULL) {
+        if (errno == ENOENT || errno == ENOTDIR) return 1;
+        snprintf(why, why_size, "cannot read it: %s", strerror(errno));
+        return -1;
+    }
+    char line[4096];
+    int number = 0;
+    while (fgets(line, sizeof line, f)) {
+        ++number;
+        char *text = strip(line);
+        if (*text == '\0' || *text == '#') continue;
+        char *eq = strchr(text, '=');
+        if (eq == NULL) {
+            snprintf(why, why_size, "line %d: expected 'key = value'", number);
+            fclose(f);
+            free_record(r);
+            return -1;
+        }
+        *eq = '\0';
+        char *key = strip(text), *value = strip(eq + 1);
+        int bad = 0;
+        if (strcmp(key, "version") == 0) bad = copy_text(r->version, sizeof r->version, value);
+        else if (strcmp(key, "executable") == 0) bad = copy_text(r->executable, sizeof r->executable, value);
+        else if (strcmp(key, "home") == 0) bad = copy_text(r->home, sizeof r->home, value);
+        else if (strcmp(key, "library") == 0) bad = copy_text(r->library, sizeof r->library, value);
+        else if (strcmp(key, "path") == 0) {
+            if (r->n_paths == RECORD_MAX_PATHS || (r->paths[r->n_paths] = strdup(value)) == NULL) bad = 1;
+            else ++r->n_paths;
+        } /* other keys: written by newer versions, not needed here */
+        if (bad) {
+            snprintf(why, why_size, "line %d: %s too long or too many", number, key);
+            fclose(f);
+            free_record(r);
+            return -1;
+        }
+    }
+    fclose(f);
+    const char *missing = r->library[0] == '\0' ? "library" : r->home[0] == '\0' ? "home"
+                        : r->version[0] == '\0' ? "version" : r->n_paths == 0 ? "path" : NULL;
+    if (missing) {
+        snprintf(why, why_size, "it has no '%s = ...' line", missing);
+        free_record(r);
+        return -1;
+    }
+    return 0;
+}
+
+/* The folder of an fmuResourceLocation URI ("file:///a/b", "file:/a/b", "file://localhost/a/b"). */
+static int resources_folder(const char *uri, char *out, size_t size) {
+    if (uri == NULL) return -1;
+    const char *p = uri;
+    if (strncmp(p, "file://localhost/", 17) == 0) p += 16;
+    else if (strncmp(p, "file://", 7) == 0) p += 7;
+    else if (strncmp(p, "file:", 5) == 0) p += 5;
+    if (*p != '/') return -1;
+    size_t k = 0;
+    for (; *p && k + 1 < size; ++p) {
+        if (p[0] == '%' && p[1] && p[2]) {
+            char hex[3] = {p[1], p[2], 0};
+            char *end;
+            long c = strtol(hex, &end, 16);
+            if (*end == '\0') {
+                out[k++] = (char)c;
+                p += 2;
+                continue;
+            }
+        }
+        out[k++] = *p;
+    }
+    while (k > 1 && out[k - 1] == '/') --k;
+    out[k] = '\0';
+    return 0;
+}
+
+static int is_file(const char *path) {
+    struct stat st;
+    return stat(path, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+static int is_folder(const char *path) {
+    struct stat st;
+    return stat(path, &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+/* Append `text` to `code` as a Python string literal; -1 when it does not fit. */
+static int append_literal(char *code, size_t size, size_t *k, const char *text) {
+    if (*k + 2 >= size) return -1;
+    code[(*k)++] = '\'';
+    for (const unsigned char *p = (const unsigned char *)text; *p; ++p) {
+        if (*k + 6 >= size) return -1;
+        if (*p == '\\' || *p == '\'') {
+            code[(*k)++] = '\\';
+            code[(*k)++] = (char)*p;
+        } else if (*p < 0x20) {
+            *k += (size_t)snprintf(code + *k, size - *k, "\\x%02x", *p);
+        } else {
+            code[(*k)++] = (char)*p;
+        }
+    }
+    code[(*k)++] = '\'';
+    code[*k] = '\0';
+    return 0;
+}
+
+typedef int (*IntFunction)(void);
+
+/* Start the interpreter of record `r`; 0 on success, else why says what failed. */
+static int start_recorded_python(const PythonRecord *r, char *why, size_t why_size) {
+    void *lib = dlopen(r->library, RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE);
+    if (lib == NULL) {
+        const char *error = dlerror();
+        snprintf(why, why_size, "cannot load its library %s: %s", r->library, error ? error : "?");
+        return -1;
+    }
+    IntFunction is_initialized = (IntFunction)dlsym(lib, "Py_IsInitialized");
+    const char *(*get_version)(void) = (const char *(*)(void))dlsym(lib, "Py_GetVersion");
+    wchar_t *(*decode)(const char *, size_t *) = (wchar_t *(*)(const char *, size_t *))dlsym(lib, "Py_DecodeLocale");
+    void (*set_home)(const wchar_t *) = (void (*)(const wchar_t *))dlsym(lib, "Py_SetPythonHome");
+    void (*set_program)(const wchar_t *) = (void (*)(const wchar_t *))dlsym(lib, "Py_SetProgramName");
+    void (*initialize)(int) = (void (*)(int))dlsym(lib, "Py_InitializeEx");
+    int (*run)(const char *) = (int (*)(const char *))dlsym(lib, "PyRun_SimpleString");
+    void *(*save_thread)(void) = (void *(*)(void))dlsym(lib, "PyEval_SaveThread");
+    if (!is_initialized || !get_version || !decode || !set_home || !set_program || !initialize || !run ||
+        !save_thread) {
+        snprintf(why, why_size, "%s lacks the embedding functions this FMU uses (Python 3.10 to 3.15 have them)",
+                 r->library);
+        return -1;
+    }
+    if (is_initialized()) return 0; /* the host had this library loaded and started */
+    const char *version = get_version();
+    int major = 0, minor = 0, want_major = 0, want_minor = 0;
+    if (sscanf(version, "%d.%d", &major, &minor) != 2 || major != 3 || minor < 10) {
+        snprintf(why, why_size, "%s is Python %.20s; the FMU needs Python 3.10 or newer", r->library, version);
+        return -1;
+    }
+    if (sscanf(r->version, "%d.%d", &want_major, &want_minor) != 2 || want_major != major || want_minor != minor) {
+        snprintf(why, why_size, "%s is Python %d.%d, but the record says version = %s", r->library, major, minor,
+                 r->version);
+        return -1;
+    }
+    if (!is_folder(r->home)) {
+        snprintf(why, why_size, "its home %s is not a folder", r->home);
+        return -1;
+    }
+    char landmark[RECORD_TEXT + 64];
+    snprintf(landmark, sizeof landmark, "%s/lib/python%d.%d/encodings/__init__.py", r->home, major, minor);
+    if (!is_file(landmark)) { /* Py_InitializeEx would abort the host without it */
+        snprintf(why, why_size, "no standard library under its home: %s is missing", landmark);
+        return -1;
+    }
+    static char code[96 * 1024];
+    size_t k = (size_t)snprintf(code, sizeof code, "import sys\nsys.path[:] = [");
+    int too_long = 0;
+    for (int i = 0; i < r->n_paths && !too_long; ++i) {
+        if (i > 0) code[k++] = ',';
+        too_long = append_literal(code, sizeof code, &k, r->paths[i]);
+    }
+    if (too_long || k + 4 >= sizeof code) {
+        snprintf(why, why_size, "its paths are too long");
+        return -1;
+    }
+    memcpy(code + k, "]\n", 3);
+    /* kept for the life of the process: the interpreter keeps these pointers */
+    wchar_t *home = decode(r->home, NULL);
+    wchar_t *program = r->executable[0] ? decode(r->executable, NULL) : NULL;
+    if (home == NULL || (r->executable[0] && program == NULL)) {
+        snprintf(why, why_size, "its home or executable cannot be decoded in this locale");
+        return -1;
+    }
+    int *ignore_environment = (int *)dlsym(lib, "Py_IgnoreEnvironmentFlag");
+    int *no_user_site = (int *)dlsym(lib, "Py_NoUserSiteDirectory");
+    if (ignore_environment) *ignore_environment = 1; /* a PYTHONHOME for another Python must not leak in */
+    if (no_user_site) *no_user_site = 1;
+    set_home(home);
+    if (program) set_program(program);
+    initialize(0); /* 0: no signal handlers, SIGINT stays the host's */
+    if (!is_initialized()) {
+        snprintf(why, why_size, "Py_InitializeEx did not start %s", r->library);
+        return -1;
+    }
+    int failed = run(code);
+    save_thread(); /* release the GIL: pythonfmu takes it with PyGILState_Ensure in every call */
+    if (failed) {
+        snprintf(why, why_size, "setting sys.path from it failed");
+        return -1;
+    }
+    return 0;
+}
+
+static void user_record_path(char *out, size_t size) {
+    const char *base = getenv("XDG_CONFIG_HOME");
+    if (base && base[0] == '/') {
+        snprintf(out, size, "%s/robopid/fmu-python.cfg", base);
+        return;
+    }
+    const char *home = getenv("HOME");
+    if (home == NULL || home[0] != '/') {
+        struct passwd *pw = getpwuid(getuid());
+        home = pw ? pw->pw_dir : NULL;
+    }
+    if (home) snprintf(out, size, "%s/.config/robopid/fmu-python.cfg", home);
+    else out[0] = '\0';
+}
+
+static int python_state; /* 1 once this shim started the interpreter */
+
+/* Make sure the process has a running interpreter; 0 if so, else inner_problem says why. */
+static int ensure_python(const char *resource_uri) {
+    IntFunction in_process = (IntFunction)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (in_process && in_process()) return 0; /* fmpy, a Python master or tool: use it as it is */
+    if (python_state == 1) return 0;
+    char candidates[3][RECORD_TEXT + 64];
+    const char *labels[3] = {"$ROBOPID_FMU_PYTHON", "the per-user record", "the FMU's record"};
+    const char *env = getenv("ROBOPID_FMU_PYTHON");
+    snprintf(candidates[0], sizeof candidates[0], "%s", env ? env : "");
+    user_record_path(candidates[1], sizeof candidates[1]);
+    char resources[RECORD_TEXT];
+    if (resources_folder(resource_uri, resources, sizeof resources) == 0)
+        snprintf(candidates[2], sizeof candidates[2], "%s/%s", resources, PYTHON_RECORD);
+    else
+        candidates[2][0] = '\0';
+    char looked[3 * (RECORD_TEXT + 128)] = "";
+    size_t used = 0;
+    for (int i = 0; i < 3; ++i) {
+        char detail[2048] = "";
+        PythonRecord record;
+        int found = candidates[i][0] ? read_record(candidates[i], &record, detail, sizeof detail) : 1;
+        if (found == 1) {
+            used += (size_t)snprintf(looked + used, sizeof looked - used, "%s%s %s (%s)", used ? "; " : "",
+                                     labels[i], candidates[i][0] ? candidates[i] : "",
+                                     candidates[i][0] ? "no such file" : i == 0 ? "not set" : "unknown");
+            if (used >= sizeof looked) used = sizeof looked - 1;
+            if (i == 0 && env && env[0]) break; /* an explicit choice that is missing is an error */
+            continue;
+        }
+        if (found == 0) {
+            int started = start_recorded_python(&record, detail, sizeof detail);
+            free_record(&record);
+            if (started == 0) {
+                python_state = 1;
+                return 0;
+            }
+        }
+        snprintf(inner_problem, sizeof inner_problem,
+                 "the host process has no Python, and %s %s cannot start one: %s. %s", labels[i], candidates[i],
+                 detail, FIX_HINT);
+        return -1;
+    }
+    snprintf(inner_problem, sizeof inner_problem,
+             "the host process has no Python, and no Python record was found: %s. %s", looked, FIX_HINT);
+    return -1;
+}
+
+/* Empty pythonfmu's static PyState before its own exit code runs (see the top of this file). */
+static void release_pythonfmu_state(void) {
+    if (inner.finalizePythonInterpreter) inner.finalizePythonInterpreter();
+}
+
+/* Start Python if the process has none, then load the wrapped binary from this library's
+ * folder; 0 on success, else inner_problem says why. */
+static int load_inner(const char *resource_uri) {
     int result = 0;
     pthread_mutex_lock(&inner_lock);
-    if (inner.handle == NULL) {
+    if (inner.handle == NULL && ensure_python(resource_uri) != 0) {
+        result = -1;
+    } else if (inner.handle == NULL) {
         Dl_info info;
         char path[1024];
         if (dladdr(&inner_problem, &info) == 0 || info.dli_fname == NULL) {
@@ -165,6 +499,9 @@ static int load_inner(void) {
                     *(void **)(&loaded.finalizePythonInterpreter) = dlsym(handle, "finalizePythonInterpreter");
                     if (result == 0) {
                         inner = loaded;
+                        /* registered after the binary's static objects: runs before their
+                         * destructors at exit, or at dlclose of this library */
+                        atexit(release_pythonfmu_state);
                     } else {
                         dlclose(handle);
                     }
@@ -278,9 +615,9 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
     if (functions == NULL) return NULL;
     fmi2String name = instanceName ? instanceName : "";
-    if (load_inner() != 0) {
+    if (load_inner(fmuResourceLocation) != 0) {
         if (functions->logger) {
-            char message[2048];
+            char message[sizeof inner_problem + 64];
             size_t k = 0;
             /* the message is the host's format string: escape '%' of paths and dlerror() */
             const char *prefix = "cannot instantiate the FMU: ";

@@ -6,11 +6,14 @@
  *
  *   load     NAME DIR MODEL_IDENTIFIER GUID   dlopen DIR/binaries/linux64/MODEL_IDENTIFIER.so
  *                                              (DIR: an extracted FMU)
- *   instantiate NAME                           fmi2Instantiate, logging off; prints
+ *   instantiate NAME [log]                     fmi2Instantiate, logging off (on with "log"); prints
  *                                              "instantiated NAME SECONDS" (wall time of the call)
  *   setreal  NAME VR VALUE                     fmi2SetReal
- *   init     NAME START_S STOP_S               setup experiment, enter + exit initialization mode
- *   connect  SRC VR DST VR                     one connection, used by "run" in the order given
+ *   setup    NAME START_S STOP_S               fmi2SetupExperiment + fmi2EnterInitializationMode
+ *   connect  SRC VR DST VR                     one connection, used in the order given
+ *   propagate                                  for each connection in order: get, then set (what
+ *                                              a master does in initialization mode)
+ *   start    NAME                              fmi2ExitInitializationMode
  *   record   NAME VR                           one column of the rows "run" prints
  *   run      STEP_S N                          N macro steps: for each connection, get then set
  *                                              (Jacobi: every connection is served from the
@@ -46,10 +49,10 @@ typedef struct {
 } fmi2CallbackFunctions;
 
 typedef struct {
-    char name[64];
-    char dir[2048];
-    char guid[128];
-    char identifier[128];
+    char name[4096];
+    char dir[4096];
+    char guid[4096];
+    char identifier[4096];
     void *library;
     fmi2Component component;
     int initialized;
@@ -145,7 +148,7 @@ static void load(const char *name, const char *dir, const char *identifier, cons
     snprintf(f->dir, sizeof f->dir, "%s", dir);
     snprintf(f->identifier, sizeof f->identifier, "%s", identifier);
     snprintf(f->guid, sizeof f->guid, "%s", guid);
-    char path[4096];
+    char path[8300];
     snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, identifier);
     f->library = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (f->library == NULL) die("cannot load %s: %s", path, dlerror());
@@ -160,13 +163,13 @@ static void load(const char *name, const char *dir, const char *identifier, cons
     *(void **)&f->do_step = symbol(f, "fmi2DoStep");
 }
 
-static void instantiate(Fmu *f) {
+static void instantiate(Fmu *f, int logging_on) {
     if (f->library == NULL) die("%s is not loaded", f->name);
     if (f->component != NULL) die("%s is instantiated already", f->name);
-    char uri[4200];
+    char uri[4200];  /* dir is at most 4095 characters */
     snprintf(uri, sizeof uri, "file://%s/resources", f->dir);
     double start = now_s();
-    f->component = f->instantiate(f->name, 1 /* fmi2CoSimulation */, f->guid, uri, &callbacks, 0, 0);
+    f->component = f->instantiate(f->name, 1 /* fmi2CoSimulation */, f->guid, uri, &callbacks, 0, logging_on);
     double elapsed = now_s() - start;
     if (f->component == NULL) die("fmi2Instantiate of %s returned NULL", f->name);
     printf("instantiated %s %.6f\n", f->name, elapsed);
@@ -195,16 +198,21 @@ static void print_row(double t) {
     printf("\n");
 }
 
+static void propagate(void) {
+    for (int i = 0; i < n_links; ++i) {
+        Fmu *src = &fmus[links[i].src], *dst = &fmus[links[i].dst];
+        double value;
+        check(src, "fmi2GetReal", src->get_real(src->component, &links[i].src_vr, 1, &value));
+        check(dst, "fmi2SetReal", dst->set_real(dst->component, &links[i].dst_vr, 1, &value));
+    }
+}
+
 static void run(double step_s, long n) {
     double values[MAX_LINKS];
     double t = 0.0;
     for (int i = 0; i < n_fmus; ++i)
         if (fmus[i].component && fmus[i].initialized) t = fmus[i].time_s;
-    for (int i = 0; i < n_links; ++i) { /* inputs at the start time */
-        Fmu *src = &fmus[links[i].src], *dst = &fmus[links[i].dst];
-        check(src, "fmi2GetReal", src->get_real(src->component, &links[i].src_vr, 1, &values[i]));
-        check(dst, "fmi2SetReal", dst->set_real(dst->component, &links[i].dst_vr, 1, &values[i]));
-    }
+    propagate(); /* inputs at the start time */
     print_row(t);
     for (long k = 0; k < n; ++k) {
         for (int i = 0; i < n_fmus; ++i) {
@@ -236,7 +244,7 @@ int main(int argc, char **argv) {
         fprintf(stderr, "error: cannot open plan %s\n", argv[1]);
         return 2;
     }
-    char line[8192];
+    char line[16384];
     while (fgets(line, sizeof line, plan)) {
         ++plan_line;
         char *hash = strchr(line, '#');
@@ -247,21 +255,25 @@ int main(int argc, char **argv) {
         const char *command = a[0];
         if (strcmp(command, "load") == 0 && n == 5) {
             load(a[1], a[2], a[3], a[4]);
-        } else if (strcmp(command, "instantiate") == 0 && n == 2) {
-            instantiate(&fmus[find(a[1])]);
+        } else if (strcmp(command, "instantiate") == 0 && (n == 2 || (n == 3 && strcmp(a[2], "log") == 0))) {
+            instantiate(&fmus[find(a[1])], n == 3);
         } else if (strcmp(command, "setreal") == 0 && n == 4) {
             Fmu *f = &fmus[find(a[1])];
             fmi2ValueReference vr = (fmi2ValueReference)strtoul(a[2], NULL, 10);
             double value = strtod(a[3], NULL);
             check(f, "fmi2SetReal", f->set_real(f->component, &vr, 1, &value));
-        } else if (strcmp(command, "init") == 0 && n == 4) {
+        } else if (strcmp(command, "setup") == 0 && n == 4) {
             Fmu *f = &fmus[find(a[1])];
             double start = strtod(a[2], NULL), stop = strtod(a[3], NULL);
             check(f, "fmi2SetupExperiment", f->setup(f->component, 0, 0.0, start, 1, stop));
             check(f, "fmi2EnterInitializationMode", f->enter(f->component));
+            f->time_s = start;
+        } else if (strcmp(command, "propagate") == 0 && n == 1) {
+            propagate();
+        } else if (strcmp(command, "start") == 0 && n == 2) {
+            Fmu *f = &fmus[find(a[1])];
             check(f, "fmi2ExitInitializationMode", f->exit_init(f->component));
             f->initialized = 1;
-            f->time_s = start;
         } else if (strcmp(command, "connect") == 0 && n == 5) {
             if (n_links == MAX_LINKS) die("too many connections");
             links[n_links].src = find(a[1]);

@@ -300,6 +300,11 @@ class TableSlave(Fmi2Slave):
             message = requirement_message(self.modelName, problems)
             self.log(message, Fmi2Status.fatal)
             raise FmuRequirementError(escape_log(message))
+        import numpy
+
+        # informational (shown with logging on): which interpreter runs this FMU, for a host user
+        self.log(f"{self.instance_name}: {self.modelName} runs in Python {sys.version.split()[0]} "
+                 f"({sys.executable}), numpy {numpy.__version__} from {os.path.dirname(numpy.__file__)}")
         resources = self.resources or os.path.dirname(os.path.abspath(sys.modules[type(self).__module__].__file__))
         self.robot_description = read_robot_file(resources)
         self.table = self.variable_table(self.robot_description)

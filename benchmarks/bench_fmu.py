@@ -7,7 +7,15 @@ Prints the median cost per step of each FMU, of its do-nothing twin, their ratio
 plant <= 2x, controller <= 1.5x), and instantiate + initialize time per instance after the first.
 Then the cost of the status shim (the FMUs' Linux binary in front of pythonfmu's): the same FMUs
 built with and without it, measured alternately, three times each (median ratio).
-Each FMU runs in its own process (pythonfmu cannot re-instantiate a second binary in a process).
+Then the paper loop (the exported paper_fig6 archive: plant, controller, stimuli) per macro step
+in libcosim (the Open Simulation Platform's C++ engine, through libcosimpy), in our master and in
+fmpy's ``simulate_ssp``, measured in the same run: each engine runs the archive for 1 s and for
+5 s of simulated time in fresh processes, and the difference over the 4,000 extra steps is the
+per-step cost (one-time costs cancel); median of 3 alternating rounds, with ratios.
+Last, the one-time cost of instantiation in a plain C host with an empty environment
+(tests/c_host/fmi2_host.c): the first fmi2Instantiate in a process (it starts Python) and later
+ones (free, then instantiate again), median of 3 processes.
+Each measurement runs in a process of its own, so that one cannot warm another.
 """
 
 from __future__ import annotations
@@ -110,6 +118,108 @@ def measure(path, steps, repeats=5):
     return json.loads(line[-1][len("RESULT="):])
 
 
+ENGINE_RUN = r"""
+import json, sys, time
+archive, engine, stop = sys.argv[1], sys.argv[2], float(sys.argv[3])
+if engine == "libcosim":
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    log_output_level(CosimLogLevel.ERROR)
+    t0 = time.perf_counter()
+    execution = CosimExecution.from_ssp_file(archive)
+    assert execution.simulate_until(int(round(stop * 1e9)))
+elif engine == "robopid":
+    from robopid.cosim import simulate
+    from robopid.cosim.algorithm import CouplingScheme
+    from robopid.cosim.master import Experiment
+    from robopid.ssp import read_ssp
+    t0 = time.perf_counter()
+    ssp = read_ssp(archive, scheme=CouplingScheme.JACOBI)
+    e = ssp.experiment
+    simulate(ssp.system, Experiment(e.start_s, stop, e.step_size_s, e.scheme), record=ssp.record)
+else:
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssv
+    from robopid.ssp import PARAMETER_SET_FILE
+    t0 = time.perf_counter()
+    simulate_ssp(archive, stop_time=stop, step_size=1e-3, parameter_set=read_ssv(archive, resource=PARAMETER_SET_FILE))
+print("RESULT=" + json.dumps(time.perf_counter() - t0))
+"""
+
+
+def _engine_seconds(archive, engine, stop_s):
+    proc = subprocess.run([sys.executable, "-c", ENGINE_RUN, str(archive), engine, repr(stop_s)],
+                          capture_output=True, text=True, timeout=1800, cwd=ROOT)
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")]
+    if not line:
+        raise RuntimeError(f"{engine} on {archive} failed:\n{proc.stdout[-1500:]}\n{proc.stderr[-1500:]}")
+    return json.loads(line[-1][len("RESULT="):])
+
+
+def engine_table(fmu_dir, tmp):
+    """Per-step cost of the paper loop in libcosim, our master and fmpy: {engine: [s per step]}."""
+    from robopid.ssp import export_ssp
+
+    text = (ROOT / "scenarios" / "paper_fig6.toml").read_text()
+    text = text.replace('"../fmus/NeuroArm3Plant.fmu"', f'"{fmu_dir}/BenchPlant.fmu"')
+    text = text.replace('"../fmus/NeuroArm3Controller.fmu"', f'"{fmu_dir}/BenchController.fmu"')
+    scenario = Path(tmp) / "paper_fig6.toml"
+    scenario.write_text(text)
+    archive = export_ssp(scenario, Path(tmp) / "paper_fig6.ssp", variant="nominal")
+    engines = ["robopid", "fmpy"]
+    try:
+        import libcosimpy  # noqa: F401
+        engines.insert(0, "libcosim")
+    except ImportError:
+        print("(libcosimpy not installed: no libcosim column; pip install libcosimpy)")
+    per_step = {e: [] for e in engines}
+    for _ in range(3):
+        for engine in engines:
+            short, long = _engine_seconds(archive, engine, 1.0), _engine_seconds(archive, engine, 5.0)
+            per_step[engine].append((long - short) / 4000)
+    return per_step
+
+
+def c_host_instantiation(fmu_dir, tmp, processes=3, again=10):
+    """(first, later) fmi2Instantiate seconds in a plain C host with an empty environment."""
+    import os
+    import shutil
+    import statistics
+    import zipfile
+
+    from fmpy import read_model_description
+
+    compiler = shutil.which(os.environ.get("CC") or "cc") or shutil.which("gcc")
+    if compiler is None:
+        return None
+    host = Path(tmp) / "fmi2_host"
+    subprocess.run([compiler, "-O2", "-o", str(host), str(ROOT / "tests" / "c_host" / "fmi2_host.c"), "-ldl"],
+                   check=True)
+    loads = []
+    for kind in ("Plant", "Controller"):
+        fmu = Path(fmu_dir) / f"Bench{kind}.fmu"
+        where = Path(tmp) / f"x{kind}"
+        with zipfile.ZipFile(fmu) as archive:
+            archive.extractall(where)
+        md = read_model_description(str(fmu))
+        loads.append((kind.lower(), f"load {kind.lower()} {where} {md.coSimulation.modelIdentifier} {md.guid}"))
+    plan = [line for _, line in loads] + ["instantiate plant", "instantiate controller", "free plant", "free controller"]
+    plan += ["instantiate plant", "free plant"] * again
+    (Path(tmp) / "plan.txt").write_text("\n".join(plan) + "\n")
+    first, first_controller, later = [], [], []
+    for _ in range(processes):
+        proc = subprocess.run([str(host), str(Path(tmp) / "plan.txt")], capture_output=True, text=True,
+                              env={"PATH": "/usr/bin:/bin", "HOME": str(Path.home())}, timeout=600)
+        if proc.returncode != 0:
+            raise RuntimeError(f"C host failed ({proc.returncode}): {proc.stderr[-1500:]}")
+        seconds = [(ln.split()[1], float(ln.split()[2])) for ln in proc.stdout.splitlines()
+                   if ln.startswith("instantiated ")]
+        first.append(seconds[0][1])
+        first_controller.append(seconds[1][1])
+        later += [s for _, s in seconds[2:]]
+    return statistics.median(first), statistics.median(first_controller), statistics.median(later)
+
+
 def main(argv=None):
     from robopid.fmu.builder import build_robot_fmus
 
@@ -134,6 +244,8 @@ def main(argv=None):
                 without.append(measure(plain, args.steps, repeats=1)["step"])
             ratios = sorted(a / b for a, b in zip(with_shim, without))
             shim_rows.append((kind, sorted(with_shim)[1], sorted(without)[1], ratios))
+        engines = engine_table(tmp, tmp)
+        instantiation = c_host_instantiation(tmp, tmp)
     print(f"macro step at h = 1 ms (set inputs, doStep, get outputs via fmpy), {args.robot}, "
           f"median of {args.steps // 100} blocks of 100 steps")
     print(f"{'FMU':<11} {'robopid µs':>11} {'do-nothing µs':>14} {'ratio':>6} {'target':>7}"
@@ -148,6 +260,28 @@ def main(argv=None):
     for kind, with_shim, without, ratios in shim_rows:
         print(f"{kind:<11} {with_shim * 1e6:8.1f} {without * 1e6:11.1f} {ratios[1]:6.3f} "
               f"{', '.join(f'{r:.3f}' for r in ratios):>20}")
+    print()
+    import statistics
+
+    ours = statistics.median(engines["robopid"])
+    print("paper loop (paper_fig6 archive: plant + controller + stimuli, Jacobi, h = 1 ms), cost per macro "
+          "step: (T(5 s) - T(1 s)) / 4000, median of 3 alternating rounds")
+    print(f"{'engine':<28} {'µs/step':>8} {'/ robopid':>10} {'rounds µs':>24}")
+    names = {"libcosim": "libcosim (libcosimpy)", "robopid": "robopid master (fmpy calls)",
+             "fmpy": "fmpy simulate_ssp"}
+    for engine, values in engines.items():
+        median = statistics.median(values)
+        print(f"{names[engine]:<28} {median * 1e6:8.1f} {median / ours:10.2f} "
+              f"{', '.join(f'{v * 1e6:.1f}' for v in values):>24}")
+    print()
+    if instantiation is None:
+        print("plain C host instantiation: no C compiler, skipped")
+    else:
+        first, first_controller, later = instantiation
+        print("fmi2Instantiate in a plain C host, empty environment (median of 3 processes)")
+        print(f"  first in the process (starts Python, imports, loads the cached kernels): plant {first:.3f} s")
+        print(f"  first controller (Python running): {first_controller * 1e3:.1f} ms;"
+              f" plant again after free: {later * 1e3:.1f} ms")
 
 
 if __name__ == "__main__":

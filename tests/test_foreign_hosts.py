@@ -159,6 +159,8 @@ def _analytic_step(t: np.ndarray, lam: float) -> np.ndarray:
     from scipy import signal
 
     system = signal.lti([lam / 4, 1.0], np.poly1d([lam, 1.0]) ** 4)
+    if t[0] == 0.0:
+        return signal.step(system, T=t)[1]
     grid = np.concatenate(([0.0], t))  # scipy puts the step at the grid's first point: t = 0
     return signal.step(system, T=grid)[1][1:]
 

@@ -216,7 +216,8 @@ def _configure_fmu_env(parser: argparse.ArgumentParser) -> None:
         "Prepare FMUs for hosts without Python on another machine or for another Python: check the "
         "interpreter, check (and install) the FMUs' requirements in it, and record it where the FMUs' "
         "status shim looks (docs/tool-import.md).")
-    parser.add_argument("fmus", nargs="+", metavar="FMU", help="robopid FMU files (.fmu)")
+    parser.add_argument("fmus", nargs="+", metavar="FMU",
+                        help="robopid FMU files (.fmu), or SSP archives (.ssp: every FMU inside)")
     parser.add_argument("--python", required=True, metavar="PY",
                         help="the Python executable the FMUs should run in (a virtualenv's is fine)")
     where = parser.add_mutually_exclusive_group()

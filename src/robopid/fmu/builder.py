@@ -335,6 +335,46 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
     return Path(fmu)
 
 
+def put_status_shim(fmu_path, model_identifier: str, status_shim: str = "auto") -> bool:
+    """Put the status shim and the building Python's record into a pythonfmu-built FMU.
+
+    For FMUs built by pythonfmu directly (the SSP stimulus FMU): the modelDescription is kept.
+    Returns False when the shim is not built ("off", or "auto" without a C compiler; a warning).
+    """
+    import os
+    import zipfile
+
+    from .status_shim import StatusShimError, shim_entries, shim_for_build
+
+    try:
+        shim, note = shim_for_build(status_shim)
+    except StatusShimError as exc:
+        raise FmuBuildError(f"{model_identifier}.fmu: {exc}") from exc
+    if shim is None:
+        if status_shim == "auto":
+            import warnings
+
+            warnings.warn(note, RuntimeWarning, stacklevel=2)
+        return False
+    fmu_path = Path(fmu_path)
+    with zipfile.ZipFile(fmu_path) as archive:
+        entries = {info.filename: archive.read(info.filename) for info in archive.infolist()}
+    entries = {**shim_entries(entries, model_identifier, shim),
+               f"resources/{RECORD_NAME}": _python_record_text(model_identifier)}
+    fd, tmp = tempfile.mkstemp(suffix=".fmu", dir=fmu_path.parent)
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
+            for name, data in entries.items():
+                out.writestr(name, data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, fmu_path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return True
+
+
 def _python_record_text(name: str) -> bytes:
     """``resources/robopid_python.cfg`` of an FMU built now: the building interpreter's record
     (what the status shim starts in a host without Python)."""

@@ -4,6 +4,8 @@ In a host without Python the status shim starts the interpreter named by a Pytho
 (:mod:`robopid.fmu.python_record`). An FMU carries the record of the Python that built it; on
 another machine, or for another Python, :func:`prepare_fmu_python`
 
+An SSP archive (``.ssp``) is prepared as a whole: every FMU inside it.
+
 1. checks the interpreter (CPython 3.10-3.15, 64-bit Linux, a shared libpython, its standard
    library where the record says);
 2. checks the FMU's requirements (``resources/requirements.txt``) in it, installing what is
@@ -171,6 +173,8 @@ def prepare_fmu_python(fmu, python, target: str = "fmu", output=None, install: b
         raise FmuEnvError("target 'file' needs an output file")
     if not fmu.is_file():
         raise FmuEnvError(f"FMU {str(fmu)!r} does not exist")
+    if fmu.suffix.lower() == ".ssp":
+        return _prepare_archive(fmu, python, target, output, install, say)
     requirements = _fmu_requirements(fmu)
     try:
         record = describe_python(python)
@@ -204,3 +208,44 @@ def prepare_fmu_python(fmu, python, target: str = "fmu", output=None, install: b
         _write_file(written, text)
     say(f"recorded in {written}" + (f" (resources/{RECORD_NAME})" if target == "fmu" else ""))
     return PreparedFmu(fmu, record, written, installed)
+
+
+def _prepare_archive(ssp: Path, python, target: str, output, install: bool, say) -> PreparedFmu:
+    """Every FMU inside an SSP archive (``resources/*.fmu``): records rewritten in place."""
+    with tempfile.TemporaryDirectory(prefix="robopid-fmu-env-") as tmp:
+        try:
+            with zipfile.ZipFile(ssp) as archive:
+                infos = archive.infolist()
+                members = {info.filename: archive.read(info.filename) for info in infos}
+        except zipfile.BadZipFile:
+            raise FmuEnvError(f"{ssp}: not an SSP archive (not a ZIP file)") from None
+        fmus = [name for name in members if name.lower().endswith(".fmu") and "/" in name
+                and ".." not in Path(name).parts and not name.startswith("/")]
+        if not fmus:
+            raise FmuEnvError(f"{ssp}: holds no FMU (resources/*.fmu)")
+        done = None
+        for name in fmus:
+            path = Path(tmp) / Path(name).name
+            path.write_bytes(members[name])
+            label = f"{ssp}:{name}"
+            say(f"{label}")
+            try:
+                done = prepare_fmu_python(path, python, target=target, output=output, install=install,
+                                          progress=lambda line: None if line.startswith("recorded in") else say(line))
+            except FmuEnvError as exc:
+                raise FmuEnvError(str(exc).replace(str(path), label)) from exc
+            members[name] = path.read_bytes()
+        if target == "fmu":
+            fd, staged = tempfile.mkstemp(suffix=".ssp", dir=ssp.parent)
+            os.close(fd)
+            try:
+                with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as out:
+                    for info in infos:
+                        out.writestr(info, members[info.filename])
+                os.chmod(staged, ssp.stat().st_mode & 0o777)
+                os.replace(staged, ssp)
+            except BaseException:
+                os.unlink(staged)
+                raise
+            say(f"recorded in every FMU of {ssp}")
+    return PreparedFmu(ssp, done.record, ssp if target == "fmu" else done.written_to, done.installed)

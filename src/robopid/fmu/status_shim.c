@@ -425,8 +425,8 @@ static int ensure_python(const char *resource_uri) {
         PythonRecord record;
         int found = candidates[i][0] ? read_record(candidates[i], &record, detail, sizeof detail) : 1;
         if (found == 1) {
-            used += (size_t)snprintf(looked + used, sizeof looked - used, "%s%s %s (%s)", used ? "; " : "",
-                                     labels[i], candidates[i][0] ? candidates[i] : "",
+            used += (size_t)snprintf(looked + used, sizeof looked - used, "%s%s%s%s (%s)", used ? "; " : "",
+                                     labels[i], candidates[i][0] ? " " : "", candidates[i],
                                      candidates[i][0] ? "no such file" : i == 0 ? "not set" : "unknown");
             if (used >= sizeof looked) used = sizeof looked - 1;
             if (i == 0 && env && env[0]) break; /* an explicit choice that is missing is an error */

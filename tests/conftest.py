@@ -79,7 +79,8 @@ class IsolatedRunError(Exception):
 @pytest.fixture(scope="session")
 def simulate_isolated(tmp_path_factory):
     """``f(system, experiment, **simulate_kwargs) -> Results``: `robopid.cosim.simulate` in a fresh
-    Python process (pythonfmu FMUs cannot safely be instantiated again in one process).
+    Python process (nothing of one run, such as the modules of a first-loaded FMU, can reach
+    another; re-instantiation in one process works, see tests/test_foreign_hosts.py).
 
     An exception of ``simulate`` comes back as `IsolatedRunError` with the error's attributes.
     """

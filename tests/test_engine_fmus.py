@@ -2,8 +2,8 @@
 
 Same URDF, same controller FMU, the paper's Fig. 6 settings (λ = 0.1 s, q0 = (0, π/4, 0),
 q_ref = 1 rad, unit load disturbance on joint 1 from t = 2 s, h = 1 ms, Gauss–Seidel,
-5 s). Every closed loop runs in a subprocess of its own (pythonfmu 0.7 cannot re-instantiate
-an FMU in one process; see tests/test_fmu_built.py).
+5 s). Every closed loop runs in a subprocess of its own (a clean process per engine: its
+Python modules and compiled code do not meet another engine's).
 
 References, all independent of the engine under test:
 

@@ -1,9 +1,8 @@
 """Built FMUs, loaded through their binaries by fmpy (slow: marked ``fmu``).
 
-pythonfmu 0.7's binary cannot re-instantiate an FMU after fmi2FreeInstance once a second
-pythonfmu library is loaded in the process (it crashes the process), so every case runs in a
-subprocess of its own (``_run``), with each FMU instantiated once there (or repeatedly only
-when it is the only FMU of that process).
+Every case runs in a subprocess of its own (``_run``), so that no case sees another's modules
+or state. (Earlier pythonfmu-based FMUs crashed on re-instantiation after a second pythonfmu
+library was loaded; ours do not: tests/test_foreign_hosts.py runs 50 such cycles.)
 """
 
 from __future__ import annotations

@@ -1,9 +1,8 @@
 """Reliability of the built plant and controller FMUs under bad input, wrong call order, blow-up.
 
 Every case drives a real FMU binary through fmpy's low-level FMI 2.0 calls in a subprocess
-(pythonfmu 0.7 cannot load two pythonfmu binaries and re-instantiate in one process, so each
-FMU gets its own process; within it every case uses a fresh instance, freed afterwards -- also
-after fmi2Fatal, which checks that freeing stays safe). The host logger formats each message
+(one process per FMU and build keeps the builds apart; within it every case uses a fresh
+instance, freed afterwards -- also after fmi2Fatal, which checks that freeing stays safe). The host logger formats each message
 like a C host: ``libc.snprintf(buf, size, message)`` with the message as the format and no
 arguments, so an unescaped ``%s``/``%n`` would misformat or crash the process.
 

@@ -17,6 +17,7 @@ An SSP archive (``.ssp``) is prepared as a whole: every FMU inside it.
 
 from __future__ import annotations
 
+import inspect
 import os
 import subprocess
 import tempfile
@@ -25,22 +26,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import RobopidError
+from .slave_base import _version_tuple
 from .python_record import RECORD_NAME, PythonRecord, PythonRecordError, describe_python, user_record_path
 
 #: Where a record can be written: inside the FMU, per user, or a file of the caller's.
 TARGETS = ("fmu", "user", "file")
 
-_CHECK = r"""
+# Runs in the interpreter being prepared (which need not have robopid): the version comparison
+# is the FMUs' own (slave_base._version_tuple), copied in as source.
+_CHECK = inspect.getsource(_version_tuple) + r"""
 import json, sys
 from importlib import metadata
-def version_tuple(text):
-    parts = []
-    for piece in str(text).split(".")[:3]:
-        digits = "".join(ch for ch in piece if ch.isdigit())
-        if not digits:
-            break
-        parts.append(int(digits))
-    return tuple(parts)
+version_tuple = _version_tuple
 problems = []
 for line in sys.argv[1:]:
     name, _, minimum = line.partition(">=")

@@ -403,7 +403,11 @@ static void user_record_path(char *out, size_t size) {
 
 static int python_state; /* 1 once this shim started the interpreter */
 
-/* Make sure the process has a running interpreter; 0 if so, else inner_problem says why. */
+/* Make sure the process has a running interpreter; 0 if so, else inner_problem says why.
+ * Called under inner_lock, which serializes the FMU instances of this library; robopid FMUs of
+ * other files are other copies of this code with their own lock, so a host must not make its
+ * very first fmi2Instantiate calls of two such FMUs from two threads at the same time in a
+ * process without Python (hosts instantiate from one thread; docs/tool-import.md). */
 static int ensure_python(const char *resource_uri) {
     IntFunction in_process = (IntFunction)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     if (in_process && in_process()) return 0; /* fmpy, a Python master or tool: use it as it is */
@@ -427,7 +431,8 @@ static int ensure_python(const char *resource_uri) {
         if (found == 1) {
             used += (size_t)snprintf(looked + used, sizeof looked - used, "%s%s%s%s (%s)", used ? "; " : "",
                                      labels[i], candidates[i][0] ? " " : "", candidates[i],
-                                     candidates[i][0] ? "no such file" : i == 0 ? "not set" : "unknown");
+                                     candidates[i][0] ? "no such file" : i == 0 ? "not set"
+                                     : i == 1 ? "no home folder" : "fmuResourceLocation is not a file URI");
             if (used >= sizeof looked) used = sizeof looked - 1;
             if (i == 0 && env && env[0]) break; /* an explicit choice that is missing is an error */
             continue;

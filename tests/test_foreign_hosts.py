@@ -267,6 +267,15 @@ def test_one_hundred_runs_exit_with_status_zero_also_without_freeing(hosts, arm,
     assert all("done" in r.stdout for (k, _), r in zip(runs, results) if k % 2 == 0)
 
 
+def test_instantiate_then_free_at_once_is_clean(hosts, arm, tmp_path):
+    """A tool that probes an FMU (instantiate, free, nothing else), with logging on and off."""
+    plan = _loads(arm, ("plant", "plant"), ("controller", "controller"))
+    plan += ["instantiate plant log", "instantiate controller", "free plant", "free controller"] * 3
+    run = _host(hosts["fmi2"], plan, tmp_path)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert len(run.instantiation_s()) == 6 and run.stdout.rstrip().endswith("done")
+
+
 # ----------------------------------------------------------------------------- 3. free, instantiate again
 
 

@@ -300,11 +300,6 @@ class TableSlave(Fmi2Slave):
             message = requirement_message(self.modelName, problems)
             self.log(message, Fmi2Status.fatal)
             raise FmuRequirementError(escape_log(message))
-        import numpy
-
-        # informational (shown with logging on): which interpreter runs this FMU, for a host user
-        self.log(f"{self.instance_name}: {self.modelName} runs in Python {sys.version.split()[0]} "
-                 f"({sys.executable}), numpy {numpy.__version__} from {os.path.dirname(numpy.__file__)}")
         resources = self.resources or os.path.dirname(os.path.abspath(sys.modules[type(self).__module__].__file__))
         self.robot_description = read_robot_file(resources)
         self.table = self.variable_table(self.robot_description)
@@ -510,6 +505,15 @@ class TableSlave(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.require_phase("fmi2SetupExperiment", INSTANTIATED)
         self.time = float(start_time)
+        if not getattr(self, "_said_python", False):
+            # Informational (shown with logging on): which interpreter runs this FMU. Not logged
+            # in __init__: pythonfmu 0.7 delivers messages queued there only when the instance is
+            # freed, after its logger is gone (a crash in fmi2FreeInstance).
+            import numpy
+
+            self._said_python = True
+            self.log(f"{self.instance_name}: {self.modelName} runs in Python {sys.version.split()[0]} "
+                     f"({sys.executable}), numpy {numpy.__version__} from {os.path.dirname(numpy.__file__)}")
 
     @fmi_call("fmi2EnterInitializationMode")
     def enter_initialization_mode(self):

@@ -10,8 +10,8 @@ built with and without it, measured alternately, three times each (median ratio)
 Then the paper loop (the exported paper_fig6 archive: plant, controller, stimuli) per macro step
 in libcosim (the Open Simulation Platform's C++ engine, through libcosimpy), in our master and in
 fmpy's ``simulate_ssp``, measured in the same run: each engine runs the archive for 1 s and for
-5 s of simulated time in fresh processes, and the difference over the 4,000 extra steps is the
-per-step cost (one-time costs cancel); median of 3 alternating rounds, with ratios.
+6 s of simulated time in fresh processes, and the difference over the 5,000 extra steps is the
+per-step cost (one-time costs cancel); median of 5 alternating rounds, with ratios.
 Last, the one-time cost of instantiation in a plain C host with an empty environment
 (tests/c_host/fmi2_host.c): the first fmi2Instantiate in a process (it starts Python) and later
 ones (free, then instantiate again), median of 3 processes.
@@ -173,10 +173,10 @@ def engine_table(fmu_dir, tmp):
     except ImportError:
         print("(libcosimpy not installed: no libcosim column; pip install libcosimpy)")
     per_step = {e: [] for e in engines}
-    for _ in range(3):
+    for _ in range(5):
         for engine in engines:
-            short, long = _engine_seconds(archive, engine, 1.0), _engine_seconds(archive, engine, 5.0)
-            per_step[engine].append((long - short) / 4000)
+            short, long = _engine_seconds(archive, engine, 1.0), _engine_seconds(archive, engine, 6.0)
+            per_step[engine].append((long - short) / 5000)
     return per_step
 
 
@@ -263,16 +263,16 @@ def main(argv=None):
     print()
     import statistics
 
-    ours = statistics.median(engines["robopid"])
     print("paper loop (paper_fig6 archive: plant + controller + stimuli, Jacobi, h = 1 ms), cost per macro "
-          "step: (T(5 s) - T(1 s)) / 4000, median of 3 alternating rounds")
-    print(f"{'engine':<28} {'µs/step':>8} {'/ robopid':>10} {'rounds µs':>24}")
+          "step: (T(6 s) - T(1 s)) / 5000, median of 5 alternating rounds")
+    print(f"{'engine':<28} {'µs/step':>8} {'/ robopid':>10} {'per-round ratios':>32} {'rounds µs':>36}")
     names = {"libcosim": "libcosim (libcosimpy)", "robopid": "robopid master (fmpy calls)",
              "fmpy": "fmpy simulate_ssp"}
     for engine, values in engines.items():
-        median = statistics.median(values)
-        print(f"{names[engine]:<28} {median * 1e6:8.1f} {median / ours:10.2f} "
-              f"{', '.join(f'{v * 1e6:.1f}' for v in values):>24}")
+        ratios = sorted(v / r for v, r in zip(values, engines["robopid"]))  # same round: same load
+        print(f"{names[engine]:<28} {statistics.median(values) * 1e6:8.1f} {statistics.median(ratios):10.2f} "
+              f"{', '.join(f'{r:.2f}' for r in ratios):>32} {', '.join(f'{v * 1e6:.1f}' for v in values):>36}")
+    print("  ('/ robopid' is the median of the per-round ratios; each round runs the engines one after another)")
     print()
     if instantiation is None:
         print("plain C host instantiation: no C compiler, skipped")

@@ -530,7 +530,25 @@ typedef struct {
     size_t n_categories;           /* the host's categories (0 = all) */
     char **categories;
     char name[256];
+    struct StateHandle *states;    /* the FMU states this instance handed out */
 } Shim;
+
+/* An FMU state as the host sees it: a handle the shim issued, wrapping the binary's state.
+ * The host's pointers are only ever compared with the instance's list, never dereferenced
+ * before they are found there, so a freed, foreign or made-up pointer cannot crash the host. */
+typedef struct StateHandle {
+    unsigned long long magic;
+    struct StateHandle *next;
+    fmi2FMUstate inner;
+} StateHandle;
+#define STATE_MAGIC 0x7270696453544154ULL /* "rpidSTAT" */
+
+/* A serialized state: this header, then the binary's bytes.
+ *   8 bytes  "RPIDSTA1"
+ *   8 bytes  payload length, little-endian
+ *   8 bytes  FNV-1a 64 of the payload, little-endian */
+#define STATE_HEADER 24
+static const char STATE_TAG[8] = {'R', 'P', 'I', 'D', 'S', 'T', 'A', '1'};
 
 static void free_categories(Shim *s) {
     for (size_t i = 0; i < s->n_categories; ++i) free(s->categories[i]);
@@ -661,6 +679,13 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
     Shim *s = shim_of(c);
     if (s == NULL) return;
+    while (s->states != NULL) { /* states the host did not free */
+        StateHandle *h = s->states;
+        s->states = h->next;
+        if (!s->fatal) inner.fmi2FreeFMUstate(s->inner, &h->inner);
+        h->magic = 0;
+        free(h);
+    }
     inner.fmi2FreeInstance(s->inner);
     s->magic = 0;
     free_categories(s);
@@ -718,14 +743,166 @@ FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t 
         vr, nvr, value)
 FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]),
         vr, nvr, value)
-FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *state), state)
-FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate state), state)
-FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *state), state)
-FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate state, size_t *size), state, size)
-FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size),
-        state, bytes, size)
-FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state),
-        bytes, size, state)
+/* ---- FMU states: handles the shim owns ---------------------------------------------------- */
+
+/* The handle `state` if this instance issued it and has not freed it, else NULL. */
+static StateHandle *find_state(const Shim *s, fmi2FMUstate state) {
+    for (StateHandle *h = s->states; h != NULL; h = h->next)
+        if ((void *)h == state) return h;
+    return NULL;
+}
+
+static fmi2Status refuse(Shim *s, const char *function, const char *why) {
+    char message[512];
+    snprintf(message, sizeof message, "%s: %s: %s", s->name, function, why);
+    shim_log(s, fmi2Error, message);
+    return fmi2Error;
+}
+
+#define UNKNOWN_STATE "not an FMU state of this instance (already freed, of another instance or FMU, or not a state)"
+
+static StateHandle *new_state(Shim *s, fmi2FMUstate inner_state) {
+    StateHandle *h = (StateHandle *)calloc(1, sizeof *h);
+    if (h == NULL) return NULL;
+    h->magic = STATE_MAGIC;
+    h->inner = inner_state;
+    h->next = s->states;
+    s->states = h;
+    return h;
+}
+
+static unsigned long long fnv1a(const unsigned char *data, size_t n) {
+    unsigned long long hash = 0xcbf29ce484222325ULL;
+    for (size_t i = 0; i < n; ++i) {
+        hash ^= data[i];
+        hash *= 0x100000001b3ULL;
+    }
+    return hash;
+}
+
+static void put_u64(unsigned char *out, unsigned long long value) {
+    for (int i = 0; i < 8; ++i) out[i] = (unsigned char)(value >> (8 * i));
+}
+
+static unsigned long long get_u64(const unsigned char *in) {
+    unsigned long long value = 0;
+    for (int i = 7; i >= 0; --i) value = (value << 8) | in[i];
+    return value;
+}
+
+EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    ENTER(c, fmi2GetFMUstate)
+    if (state == NULL) return refuse(s, "fmi2GetFMUstate", "FMUstate = NULL (expected the address of a pointer)");
+    StateHandle *reuse = NULL;
+    if (*state != NULL && (reuse = find_state(s, *state)) == NULL)
+        return refuse(s, "fmi2GetFMUstate", "*FMUstate is " UNKNOWN_STATE "; pass NULL for a new state");
+    fmi2FMUstate fresh = NULL;
+    fmi2Status status = finish(s, inner.fmi2GetFMUstate(s->inner, &fresh));
+    if (status > fmi2Warning || fresh == NULL) return status > fmi2Warning ? status : fmi2Error;
+    if (reuse != NULL) { /* "a previously returned FMUstate": updated in place */
+        fmi2FMUstate old = reuse->inner;
+        reuse->inner = fresh;
+        inner.fmi2FreeFMUstate(s->inner, &old);
+        s->reported = fmi2OK;
+        return status;
+    }
+    StateHandle *h = new_state(s, fresh);
+    if (h == NULL) {
+        inner.fmi2FreeFMUstate(s->inner, &fresh);
+        return refuse(s, "fmi2GetFMUstate", "out of memory");
+    }
+    *state = h;
+    return status;
+}
+
+EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    ENTER(c, fmi2SetFMUstate)
+    StateHandle *h = find_state(s, state);
+    if (h == NULL) return refuse(s, "fmi2SetFMUstate", "FMUstate is " UNKNOWN_STATE);
+    return finish(s, inner.fmi2SetFMUstate(s->inner, h->inner));
+}
+
+EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    ENTER(c, fmi2FreeFMUstate)
+    if (state == NULL || *state == NULL) return fmi2OK; /* FMI 2.0: a NULL state is ignored */
+    StateHandle **link = &s->states;
+    while (*link != NULL && (void *)*link != *state) link = &(*link)->next;
+    if (*link == NULL) return refuse(s, "fmi2FreeFMUstate", "*FMUstate is " UNKNOWN_STATE);
+    StateHandle *h = *link;
+    *link = h->next;
+    fmi2Status status = finish(s, inner.fmi2FreeFMUstate(s->inner, &h->inner));
+    h->magic = 0;
+    free(h);
+    *state = NULL;
+    return status;
+}
+
+EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    ENTER(c, fmi2SerializedFMUstateSize)
+    StateHandle *h = find_state(s, state);
+    if (h == NULL) return refuse(s, "fmi2SerializedFMUstateSize", "FMUstate is " UNKNOWN_STATE);
+    if (size == NULL) return refuse(s, "fmi2SerializedFMUstateSize", "size = NULL");
+    size_t payload = 0;
+    fmi2Status status = finish(s, inner.fmi2SerializedFMUstateSize(s->inner, h->inner, &payload));
+    if (status <= fmi2Warning) *size = payload + STATE_HEADER;
+    return status;
+}
+
+EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
+    ENTER(c, fmi2SerializeFMUstate)
+    StateHandle *h = find_state(s, state);
+    if (h == NULL) return refuse(s, "fmi2SerializeFMUstate", "FMUstate is " UNKNOWN_STATE);
+    size_t payload = 0;
+    fmi2Status status = finish(s, inner.fmi2SerializedFMUstateSize(s->inner, h->inner, &payload));
+    if (status > fmi2Warning) return status;
+    if (bytes == NULL || size < payload + STATE_HEADER) {
+        char why[160];
+        snprintf(why, sizeof why, "buffer %s of %zu bytes; the state needs %zu (fmi2SerializedFMUstateSize)",
+                 bytes == NULL ? "NULL" : "too small", size, payload + STATE_HEADER);
+        return refuse(s, "fmi2SerializeFMUstate", why);
+    }
+    status = finish(s, inner.fmi2SerializeFMUstate(s->inner, h->inner, bytes + STATE_HEADER, payload));
+    if (status > fmi2Warning) return status;
+    unsigned char *out = (unsigned char *)bytes;
+    memcpy(out, STATE_TAG, 8);
+    put_u64(out + 8, (unsigned long long)payload);
+    put_u64(out + 16, fnv1a(out + STATE_HEADER, payload));
+    return status;
+}
+
+EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
+                                          fmi2FMUstate *state) {
+    ENTER(c, fmi2DeSerializeFMUstate)
+    const unsigned char *in = (const unsigned char *)bytes;
+    char why[200];
+    if (state == NULL) return refuse(s, "fmi2DeSerializeFMUstate", "FMUstate = NULL");
+    if (in == NULL) return refuse(s, "fmi2DeSerializeFMUstate", "serializedState = NULL");
+    if (size < STATE_HEADER || memcmp(in, STATE_TAG, 8) != 0) {
+        snprintf(why, sizeof why, "%zu bytes that are not a serialized state of a robopid FMU (no RPIDSTA1 header)",
+                 size);
+        return refuse(s, "fmi2DeSerializeFMUstate", why);
+    }
+    unsigned long long payload = get_u64(in + 8);
+    if (payload != (unsigned long long)(size - STATE_HEADER)) {
+        snprintf(why, sizeof why, "size %zu, but the state's header says %llu bytes + %d of header", size, payload,
+                 STATE_HEADER);
+        return refuse(s, "fmi2DeSerializeFMUstate", why);
+    }
+    if (fnv1a(in + STATE_HEADER, (size_t)payload) != get_u64(in + 16))
+        return refuse(s, "fmi2DeSerializeFMUstate", "the serialized state is corrupted (checksum mismatch)");
+    fmi2FMUstate fresh = NULL;
+    fmi2Status status = finish(s, inner.fmi2DeSerializeFMUstate(s->inner, bytes + STATE_HEADER, (size_t)payload,
+                                                                &fresh));
+    if (status > fmi2Warning || fresh == NULL) return status > fmi2Warning ? status : fmi2Error;
+    StateHandle *h = new_state(s, fresh);
+    if (h == NULL) {
+        inner.fmi2FreeFMUstate(s->inner, &fresh);
+        return refuse(s, "fmi2DeSerializeFMUstate", "out of memory");
+    }
+    *state = h;
+    return status;
+}
+
 FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference vUnknown[], size_t nUnknown,
                                        const fmi2ValueReference vKnown[], size_t nKnown, const fmi2Real dvKnown[],
                                        fmi2Real dvUnknown[]),

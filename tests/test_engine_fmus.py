@@ -367,7 +367,7 @@ COMMON_ENGINE_CASES = [
     ("unknown value reference", [("init", {}), ("getvr", 100000)], 3, "unknown value reference 100000"),
     ("fixed parameter after initialization", [("init", {}), ("set", "mass_factor[1]", 2.0)], 3,
      "mass_factor[1] is a fixed parameter"),
-    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], 3, "not readable"),
+    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], 3, "not a serialized state of a robopid FMU"),  # the shim checks its header
     ("exitInitializationMode without enterInitializationMode", [("setup",), ("exit",)], 3,
      "fmi2ExitInitializationMode in state instantiated"),
     ("doStep after terminate", [("init", {}), ("terminate",), ("step", 0.0, 1e-3)], 3, "after fmi2Terminate"),

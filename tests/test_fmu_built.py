@@ -224,7 +224,8 @@ def _case_state(path, kind):
     run(fmu, 100, 5)
     after = other.getReal(outs)
     return {"first": first, "again": again, "fresh": fresh, "isolated": before == after,
-            "blob_is_json": json.loads(blob.decode("utf-8"))["format"]}
+            "blob_header": blob[:8].decode("ascii"),  # the shim's header, then the slave's JSON
+            "blob_is_json": json.loads(blob[24:].decode("utf-8"))["format"]}
 
 
 def _case_cycles(path, count):
@@ -445,6 +446,7 @@ def test_state_get_set_and_serialization_are_bitwise(fmus, kind):
     assert result["first"] == result["again"]
     assert result["first"] == result["fresh"]
     assert result["isolated"] and result["blob_is_json"] == "robopid-fmu-state/1"
+    assert result["blob_header"] == "RPIDSTA1"  # length and checksum follow (tests/test_fmu_states.py)
 
 
 @pytest.mark.parametrize("kind", ["plant", "controller"])

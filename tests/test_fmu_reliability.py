@@ -105,7 +105,8 @@ PLANT_CASES = [
                                      ("step", 0.0, 100.0)], (DISCARD, DISCARD), "state unchanged"),
     ("retry with a small step after blow-up", [("init", {"max_substep": 1.0}), ("set", "tau[1]", 1e9),
                                                ("step", 0.0, 1.0), ("step", 0.0, 1e-6)], (OK, OK), None),
-    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL), "not readable"),
+    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL),
+     ("not a serialized state of a robopid FMU", "not readable")),  # the shim checks the header first
     *_order_cases("tau[1]"),
 ]
 
@@ -141,7 +142,8 @@ CONTROLLER_CASES = [
      "q_ref[3] = 1e+300"),
     ("retry after q nan replaced", [("init", {}), ("set", "q[1]", NAN), ("step", 0.0, 1e-3),
                                     ("set", "q[1]", 0.2), ("step", 0.0, 1e-3)], (OK, OK), None),
-    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL), "not readable"),
+    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL),
+     ("not a serialized state of a robopid FMU", "not readable")),  # the shim checks the header first
     *_order_cases("q[1]"),
 ]
 
@@ -358,6 +360,7 @@ ALL_CASES = [("plant",) + c for c in PLANT_CASES] + [("controller",) + c for c i
 
 
 def _check_case(result, ops, expected, text):
+    """``text``: the message expected in both builds, or (with the shim, without it)."""
     assert result["statuses"][-1] == expected, result
     assert len(result["statuses"]) == len(ops)  # nothing stopped early (a fatal only at the end)
     if text is not None:
@@ -369,13 +372,13 @@ def _check_case(result, ops, expected, text):
 @pytest.mark.parametrize("kind, case_id, ops, expected, text", ALL_CASES,
                          ids=[f"{c[0]}: {c[1]}" for c in ALL_CASES])
 def test_bad_input_is_answered_with_the_status_and_a_named_message(outcomes, kind, case_id, ops, expected, text):
-    _check_case(outcomes[kind][case_id], ops, expected[0], text)
+    _check_case(outcomes[kind][case_id], ops, expected[0], text[0] if isinstance(text, tuple) else text)
 
 
 @pytest.mark.parametrize("kind, case_id, ops, expected, text", ALL_CASES,
                          ids=[f"{c[0]}: {c[1]}" for c in ALL_CASES])
 def test_without_the_shim_the_answers_are_pythonfmus_own(plain_outcomes, kind, case_id, ops, expected, text):
-    _check_case(plain_outcomes[kind][case_id], ops, expected[1], text)
+    _check_case(plain_outcomes[kind][case_id], ops, expected[1], text[1] if isinstance(text, tuple) else text)
 
 
 def test_the_shim_is_what_changes_the_status(outcomes, plain_outcomes):

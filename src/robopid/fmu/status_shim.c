@@ -752,9 +752,16 @@ static StateHandle *find_state(const Shim *s, fmi2FMUstate state) {
     return NULL;
 }
 
+/* Log `function: why` for the host as fmi2Error, with the instance name in front ('%' doubled:
+ * hosts use the message as a printf format), and return fmi2Error. */
 static fmi2Status refuse(Shim *s, const char *function, const char *why) {
-    char message[512];
-    snprintf(message, sizeof message, "%s: %s: %s", s->name, function, why);
+    char message[768];
+    size_t k = 0;
+    for (const char *p = s->name; *p && k < 300; ++p) {
+        if (*p == '%') message[k++] = '%';
+        message[k++] = *p;
+    }
+    snprintf(message + k, sizeof message - k, ": %s: %s", function, why);
     shim_log(s, fmi2Error, message);
     return fmi2Error;
 }

@@ -367,7 +367,13 @@ COMMON_ENGINE_CASES = [
     ("unknown value reference", [("init", {}), ("getvr", 100000)], 3, "unknown value reference 100000"),
     ("fixed parameter after initialization", [("init", {}), ("set", "mass_factor[1]", 2.0)], 3,
      "mass_factor[1] is a fixed parameter"),
-    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], 3, "not a serialized state of a robopid FMU"),  # the shim checks its header
+    ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], 3,
+     "not a serialized state of a robopid FMU"),  # the shim checks its header
+    ("doStep that jumps forward", [("init", {}), ("step", 0.0, 1e-3), ("step", 0.5, 1e-3)], 3,
+     "this FMU is at t = 0.001 s"),
+    ("doStep with t = nan", [("init", {}), ("step", math.nan, 1e-3)], 3, "doStep from t = nan s"),
+    ("doStep with h = 1e9 (more than 1e5 engine steps)", [("init", {}), ("step", 0.0, 1e9)], 2,
+     "internal steps in one call"),
     ("exitInitializationMode without enterInitializationMode", [("setup",), ("exit",)], 3,
      "fmi2ExitInitializationMode in state instantiated"),
     ("doStep after terminate", [("init", {}), ("terminate",), ("step", 0.0, 1e-3)], 3, "after fmi2Terminate"),

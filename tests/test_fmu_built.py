@@ -221,7 +221,7 @@ def _case_state(path, kind):
     fresh = run(other, 7, 20)
     # two live instances do not share state: stepping one leaves the other unchanged
     before = other.getReal(outs)
-    run(fmu, 100, 5)
+    run(fmu, 27, 5)  # fmu continues from its own time (27 ms)
     after = other.getReal(outs)
     return {"first": first, "again": again, "fresh": fresh, "isolated": before == after,
             "blob_header": blob[:8].decode("ascii"),  # the shim's header, then the slave's JSON

@@ -61,6 +61,22 @@ def _order_cases(input_name):
     ]
 
 
+def _bounded_work_cases():
+    """doStep's communication point must continue from the FMU's own time (FMI 2.0); a step of
+    an absurd length is not run (PLANT_CASES, CONTROLLER_CASES: 1e5 substeps or samples at most)."""
+    return [
+        ("doStep with t = nan", [("init", {}), ("step", NAN, 1e-3)], (ERROR, DISCARD), "doStep from t = nan s"),
+        ("doStep with t < start", [("init", {}), ("step", -5.0, 1e-3)], (ERROR, DISCARD), "this FMU is at t = 0.0 s"),
+        ("doStep with t = 1e308", [("init", {}), ("step", 1e308, 1e-3)], (ERROR, DISCARD), "this FMU is at t = 0.0 s"),
+        ("doStep that jumps forward", [("init", {}), ("step", 0.0, 1e-3), ("step", 0.5, 1e-3)], (ERROR, DISCARD),
+         "this FMU is at t = 0.001 s"),
+        ("doStep that goes back", [("init", {}), ("step", 0.0, 1e-3), ("step", 0.0, 1e-3)], (ERROR, DISCARD),
+         "this FMU is at t = 0.001 s"),
+        ("doStep continuing within rounding", [("init", {}), ("step", 0.0, 1e-3), ("step", 1e-3 * (1 + 1e-12), 1e-3)],
+         (OK, OK), None),
+    ]
+
+
 PLANT_CASES = [
     ("mass factor negative", [("enter", {"mass_factor[2]": -1.0}), ("exit",)], (ERROR, FATAL), "mass_factor[2] = -1.0"),
     ("mass factor zero", [("enter", {"mass_factor[1]": 0.0}), ("exit",)], (ERROR, FATAL), "mass_factor[1] = 0.0"),
@@ -107,6 +123,13 @@ PLANT_CASES = [
                                                ("step", 0.0, 1.0), ("step", 0.0, 1e-6)], (OK, OK), None),
     ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL),
      ("not a serialized state of a robopid FMU", "not readable")),  # the shim checks the header first
+    *_bounded_work_cases(),
+    ("doStep with h = 1e9", [("init", {}), ("step", 0.0, 1e9)], (DISCARD, DISCARD), "internal steps in one call"),
+    ("doStep longer than 1e5 substeps of max_substep", [("init", {"max_substep": 1e-4}), ("step", 0.0, 10.5)],
+     (DISCARD, DISCARD), "retry with h <= 10 s"),
+    ("adaptive integrator past its work budget", [("init", {"integrator": 2, "tolerance": 1e-13, "qd0[1]": 30.0,
+                                                            "qd0[2]": 30.0, "qd0[3]": 30.0}),
+                                                  ("step", 0.0, 99.0)], (DISCARD, DISCARD), "of work"),
     *_order_cases("tau[1]"),
 ]
 
@@ -144,6 +167,9 @@ CONTROLLER_CASES = [
                                     ("set", "q[1]", 0.2), ("step", 0.0, 1e-3)], (OK, OK), None),
     ("corrupt serialized FMU state", [("init", {}), ("garbage_state",)], (ERROR, FATAL),
      ("not a serialized state of a robopid FMU", "not readable")),  # the shim checks the header first
+    *_bounded_work_cases(),
+    ("doStep longer than 1e5 controller samples", [("init", {"sample_time": 1e-3}), ("step", 0.0, 1e9)],
+     (DISCARD, DISCARD), "retry with h <= 100 s"),
     *_order_cases("q[1]"),
 ]
 

@@ -66,16 +66,26 @@ def integrate_fixed_step(robot, q, qd, tau, duration_s, max_substep_s, viscous=N
     )
 
 
-def integrate_adaptive(robot, q, qd, tau, duration_s, rtol=1e-10, atol=1e-12, viscous=None, coulomb=None):
-    """DOP853 (scipy) over ``duration_s`` with tau held; returns (q, qd, qdd) at the end."""
+def integrate_adaptive(robot, q, qd, tau, duration_s, rtol=1e-10, atol=1e-12, viscous=None, coulomb=None,
+                       budget_s=None):
+    """DOP853 (scipy) over ``duration_s`` with tau held; returns (q, qd, qdd) at the end.
+
+    ``budget_s``: wall-clock limit, s; past it :class:`IntegrationError` (None: no limit).
+    """
+    import time
+
     from scipy.integrate import solve_ivp
 
     n = robot.n
     P = robot.packed
     tau = np.ascontiguousarray(tau, dtype=float)
     v, c = _friction_arrays(n, viscous, coulomb)
+    deadline = None if budget_s is None else time.monotonic() + budget_s
 
     def rhs(_t, x):
+        if deadline is not None and time.monotonic() > deadline:
+            raise IntegrationError(f"adaptive integration over {duration_s!r} s took more than {budget_s!r} s of "
+                                   f"work (stopped at t = {_t!r} s); retry with a smaller step")
         pos = np.ascontiguousarray(x[:n])
         vel = np.ascontiguousarray(x[n:])
         acc = kernels.forward_dynamics(P, pos, vel, tau + kernels.friction_torque(vel, v, c, COULOMB_VELOCITY))

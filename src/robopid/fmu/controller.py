@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import (INITIALIZATION_MODE, POSITION_BOUND, STEP_COMPLETE, ArrayIOSlave,
+from .slave_base import (INITIALIZATION_MODE, MAX_SUBSTEPS_PER_STEP, POSITION_BOUND, STEP_COMPLETE, ArrayIOSlave,
                          FmuCallError, FmuParameterError, fmi_call)
 from .variables import MODES, controller_variables
 
@@ -215,13 +215,17 @@ class ControllerSlave(ArrayIOSlave):
     def exit_initialization_mode(self):
         self.require_phase("fmi2ExitInitializationMode", INITIALIZATION_MODE)
         self._make_law().reset(*self._inputs())
+        sample_time = self.value("sample_time")
+        self._max_step_s = MAX_SUBSTEPS_PER_STEP * sample_time if sample_time > 0 else _INF
         self.phase = STEP_COMPLETE
         self._stale = True
 
     def do_step(self, current_time, step_size):
         """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
-        if self._refused or self.phase is not STEP_COMPLETE or not (0.0 <= step_size < _INF):
-            return self.refuse_step(current_time, step_size)
+        if (self._refused or self.phase is not STEP_COMPLETE or not (0.0 <= step_size <= self._max_step_s)
+                or step_size == _INF
+                or not (abs(current_time - self.time) <= 1e-6 * step_size + 1e-9 * (abs(current_time) + 1.0))):
+            return self.refuse_step(current_time, step_size)  # (slave_base.time_tolerance, inline)
         try:
             status = self._k_advance(self._P, self._C, self._S, self._x, step_size, self._out)
         except Exception as exc:  # never leave through pythonfmu (fmi2Fatal): discard the step

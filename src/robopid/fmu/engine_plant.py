@@ -23,9 +23,9 @@ import sys
 from pythonfmu.enums import Fmi2Status
 
 from .robot_json import joint_summary
-from .slave_base import (INITIALIZATION_MODE, PLANT_PARAMETER_CHECKS, REQUIREMENTS, STEP_COMPLETE,
-                         FmuParameterError, FmuRequirementError, TableSlave, escape_log, fmi_call,
-                         missing_requirements, requirement_message)
+from .slave_base import (INITIALIZATION_MODE, MAX_SUBSTEPS_PER_STEP, PLANT_PARAMETER_CHECKS, REQUIREMENTS,
+                         STEP_COMPLETE, FmuParameterError, FmuRequirementError, TableSlave, escape_log, fmi_call,
+                         missing_requirements, requirement_message, time_tolerance)
 from .variables import INTEGRATORS, MUJOCO_INTEGRATORS, engine_plant_variables
 
 #: File name of the robot's URDF inside an engine plant FMU's resources.
@@ -165,11 +165,14 @@ class EnginePlantSlave(TableSlave):
         self.require_phase("fmi2ExitInitializationMode", INITIALIZATION_MODE)
         engine = self._prepared_engine()
         engine.reset(self.values["q0"], self.values["qd0"])
+        substep = getattr(engine, "max_substep_s", None) or getattr(engine, "timestep_s", None)
+        self._max_step_s = MAX_SUBSTEPS_PER_STEP * substep if substep else math.inf
         self.phase = STEP_COMPLETE
         self._stale = True
 
     def do_step(self, current_time, step_size):
-        if self._refused or self.phase is not STEP_COMPLETE or not (0.0 <= step_size < math.inf):
+        if (self._refused or self.phase is not STEP_COMPLETE or not (0.0 <= step_size <= self._max_step_s)
+                or step_size == math.inf or not (abs(current_time - self.time) <= time_tolerance(current_time, step_size))):
             return self.refuse_step(current_time, step_size)
         np = self._np
         tau = np.add(self.values["tau"], self.values["tau_dist"])

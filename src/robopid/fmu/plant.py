@@ -21,9 +21,9 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import (INITIALIZATION_MODE, OPTIONAL_REQUIREMENTS, PLANT_PARAMETER_CHECKS, POSITION_BOUND,
-                         STEP_COMPLETE, TORQUE_BOUND, VELOCITY_BOUND, ArrayIOSlave, FmuCallError,
-                         FmuParameterError, fmi_call, missing_requirements)
+from .slave_base import (INITIALIZATION_MODE, MAX_SUBSTEPS_PER_STEP, OPTIONAL_REQUIREMENTS, PLANT_PARAMETER_CHECKS,
+                         POSITION_BOUND, STEP_COMPLETE, STEP_WORK_BUDGET_S, TORQUE_BOUND, VELOCITY_BOUND,
+                         ArrayIOSlave, FmuCallError, FmuParameterError, fmi_call, missing_requirements)
 from .variables import INTEGRATORS, plant_variables
 
 
@@ -196,6 +196,7 @@ class PlantSlave(ArrayIOSlave):
         self._coulomb = np.array(self.values["coulomb_friction"], dtype=float)
         self._integrator_code = code
         self._max_substep = float(self.value("max_substep"))
+        self._max_step_s = MAX_SUBSTEPS_PER_STEP * self._max_substep
         self._true_robot()
 
     @fmi_call("fmi2ExitInitializationMode")
@@ -212,8 +213,9 @@ class PlantSlave(ArrayIOSlave):
 
     def do_step(self, current_time, step_size):
         """fmi2DoStep: True (fmi2OK) or False (fmi2Discard, state unchanged, message logged)."""
-        if self._refused or self.phase is not STEP_COMPLETE or not (0.0 <= step_size < _INF):
-            return self.refuse_step(current_time, step_size)
+        if (self._refused or self.phase is not STEP_COMPLETE or not (0.0 <= step_size <= self._max_step_s)
+                or not (abs(current_time - self.time) <= 1e-6 * step_size + 1e-9 * (abs(current_time) + 1.0))):
+            return self.refuse_step(current_time, step_size)  # (slave_base.time_tolerance, inline)
         try:
             if self._integrator_code == 1:  # the hot path, inline
                 if self._plant_step(self._robot.packed, self._x, self._inputs, self._viscous, self._coulomb,
@@ -246,7 +248,8 @@ class PlantSlave(ArrayIOSlave):
             try:
                 q, qd, _ = self._integrators.integrate_adaptive(
                     self._robot, self._x[:n], self._x[n:], self._inputs[:n] + self._inputs[n:],
-                    step_size, rtol=tol, atol=tol, viscous=self._viscous, coulomb=self._coulomb)
+                    step_size, rtol=tol, atol=tol, viscous=self._viscous, coulomb=self._coulomb,
+                    budget_s=STEP_WORK_BUDGET_S)
             except (ArithmeticError, ValueError) as exc:
                 self.log_discard(f"doStep from t = {current_time:.16g} s over h = {step_size:.16g} s "
                                  f"failed: {exc}")

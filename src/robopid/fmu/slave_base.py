@@ -104,6 +104,20 @@ PLANT_PARAMETER_CHECKS = (
     ("gravity", "finite", math.isfinite),
 )
 
+#: Most internal steps (RK4 substeps, engine steps, controller samples) one fmi2DoStep may take;
+#: a longer communication step is discarded with a message (retry with a smaller h): 100 s at
+#: the default 1 ms substep. Bounds the work of one call (docs/reliability.md).
+MAX_SUBSTEPS_PER_STEP = 100_000
+#: Wall-clock budget of one fmi2DoStep of the adaptive integrator, s (then: discarded).
+STEP_WORK_BUDGET_S = 1.0
+
+
+def time_tolerance(current_time: float, step_size: float) -> float:
+    """Largest accepted |currentCommunicationPoint - the FMU's time|, s: 1e-6 h plus 1e-9 of the
+    time (a host's accumulated floating-point time). NaN for a NaN time (then refused)."""
+    return 1e-6 * step_size + 1e-9 * (abs(current_time) + 1.0)
+
+
 #: Instances an exception left (see :func:`fatal_error`): kept alive for the rest of the process.
 _FATAL_REFS = []
 
@@ -310,6 +324,8 @@ class TableSlave(Fmi2Slave):
                 store.append(var.start)
         #: The FMI state: INSTANTIATED, INITIALIZATION_MODE, STEP_COMPLETE or TERMINATED.
         self.phase = INSTANTIATED
+        #: Longest communication step one fmi2DoStep takes, s (MAX_SUBSTEPS_PER_STEP substeps).
+        self._max_step_s = math.inf
         #: True when the status shim carries this instance's statuses (fmi2Error possible).
         self.reports_status = shim_loaded(self.resources, self.modelName)
         self.time = 0.0
@@ -420,6 +436,14 @@ class TableSlave(Fmi2Slave):
         if not (step_size >= 0.0 and step_size - step_size == 0.0):
             return (Fmi2Status.error, f"doStep from t = {current_time!r} s: step size h = {step_size!r} s; "
                                       f"expected a finite h >= 0")
+        if not (abs(current_time - self.time) <= time_tolerance(current_time, step_size)):
+            return (Fmi2Status.error, f"doStep from t = {current_time!r} s, but this FMU is at t = {self.time!r} s "
+                                      f"(FMI 2.0: currentCommunicationPoint continues from the previous step, or "
+                                      f"from the start time or a restored state)")
+        if step_size > self._max_step_s:
+            return (Fmi2Status.discard, f"doStep from t = {current_time!r} s over h = {step_size!r} s: more than "
+                                        f"{MAX_SUBSTEPS_PER_STEP} internal steps in one call; retry with h <= "
+                                        f"{self._max_step_s:g} s")
         if self._refused:
             names = ", ".join(f"{name} = {value!r}" for name, value in self._refused.values())
             return (Fmi2Status.discard, f"doStep from t = {current_time!r} s: refused input(s) {names} not "

@@ -668,3 +668,46 @@ def test_builtin_file_name_resolves_to_builtin(tmp_path, monkeypatch):
     write(tmp_path, link("base"), joint("j1", "revolute", "base", "l1"), link("l1", inertial()),
           name="local", filename="neuroarm3.urdf")
     assert load_robot("neuroarm3.urdf").model.name == "local"
+
+
+# -- non-finite model data and limits (issue: hardening) -----------------------------------------
+@pytest.mark.parametrize("xyz, fragment", [("0 0 1e308", "exceeds 1e+06 m"), ("0 0 2e6", "exceeds 1e+06 m"),
+                                           ("0 0 nan", "not finite"), ("0 0 inf", "not finite")])
+def test_non_finite_or_absurd_origins_are_refused_at_load_naming_the_joint(tmp_path, xyz, fragment):
+    path = write(tmp_path, link("base"), joint("j1", "revolute", "base", "l1"), link("l1", inertial()),
+                 joint("j2", "revolute", "l1", "l2", xyz=xyz, axis="0 1 0"), link("l2", inertial(xyz="0.1 0 0")))
+    expect_error(path, "joint 'j2': its position in the base frame", fragment)
+
+
+def test_a_centre_of_mass_far_away_names_the_link(tmp_path):
+    # finite numbers whose parallel-axis inertia would overflow in A(q): m d² with d = 1e200 m
+    path = write(tmp_path, link("base"), joint("j1", "revolute", "base", "l1"),
+                 link("l1", inertial(xyz="1e200 0 0")))
+    expect_error(path, "link 'l1' (moved by joint 'j1'): the centre of mass", "exceeds")
+
+
+@pytest.mark.parametrize("attribute", ["lower", "upper", "effort", "velocity"])
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_non_finite_joint_limits_are_refused(tmp_path, attribute, value):
+    limit = {"lower": "-2", "upper": "2", "effort": "10", "velocity": "3", attribute: value}
+    extra = "<limit " + " ".join(f'{k}="{v}"' for k, v in limit.items()) + "/>"
+    path = write(tmp_path, link("base"), joint("j1", "continuous", "base", "l1").replace(
+        'type="continuous"', 'type="revolute"').replace("</joint>", extra + "</joint>"), link("l1", inertial()))
+    expect_error(path, "joint 'j1'", f"<limit {attribute}>", "expected a finite number")
+
+
+def test_the_fmu_builder_refuses_a_model_whose_inertia_overflows(tmp_path):
+    """A ChainModel refuses non-finite data itself; finite but absurd data (built in Python, not
+    from a URDF) that overflows A(q) is refused by the builder, naming the joint."""
+    import dataclasses
+
+    from robopid.fmu.builder import FmuBuildError, build_fmu
+
+    model = load_chain_model(two_link(tmp_path))
+    far = np.array(model.joint_to_com, dtype=float)
+    far[1] = [1e200, 0.0, 0.0]
+    with pytest.raises(FmuBuildError, match=r"A\(q = 0\) is not finite in the row\(s\) of joint\(s\) .*'j2'"):
+        build_fmu("plant", dataclasses.replace(model, joint_to_com=far), "Bad", tmp_path / "out")
+    assert not (tmp_path / "out" / "Bad.fmu").exists()
+    with pytest.raises(RobotDescriptionError, match="non-finite"):
+        dataclasses.replace(model, mass=np.array([1.0, np.nan]))

@@ -268,6 +268,7 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
         if urdf_path is None or not Path(urdf_path).is_file():
             raise FmuBuildError(f"{name}: the {engine} plant needs the robot's URDF file, got urdf_path = "
                                 f"{urdf_path!r}")
+    _check_finite_model(model, name)
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     robot_dict = chain_to_dict(model)
@@ -333,6 +334,22 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
         generation_tool=f"robopid {version} (pythonfmu {_pythonfmu_version()})",
         default_experiment=DEFAULT_EXPERIMENT)
     return Path(fmu)
+
+
+def _check_finite_model(model, name: str) -> None:
+    """Refuse a robot whose inertia matrix A(q) is not finite at q = 0 (a ChainModel checks its
+    own data; absurd but finite data can still overflow in A), naming the joint."""
+    import numpy as np
+
+    from ..dynamics.rodrigues import Robot
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        inertia = Robot(model).inertia(np.zeros(model.n))
+    bad = [model.joint_names[i] for i in range(model.n) if not np.all(np.isfinite(inertia[i]))]
+    if bad:
+        raise FmuBuildError(f"{name}.fmu: robot {model.name!r}: the inertia matrix A(q = 0) is not finite in the "
+                            f"row(s) of joint(s) {', '.join(repr(b) for b in bad)}; check that joint's origin, "
+                            f"masses and inertias")
 
 
 def put_status_shim(fmu_path, model_identifier: str, status_shim: str = "auto") -> bool:

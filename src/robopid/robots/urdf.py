@@ -98,8 +98,9 @@ def load_chain_model(path, tip: str | None = None, gravity=(0.0, 0.0, -9.81)) ->
     locked = [j for j in tree.joints.values() if j.type != "fixed" and j.name not in chain_names]
     _check_chain_joints(tree, chain)
     _check_locked_joints(tree, locked, chain)
-    poses, bodies = _poses_and_bodies(tree, chain, locked)
-    return _assemble(tree, chain, tool, locked, poses, bodies, gravity)
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is refused by name in _assemble
+        poses, bodies = _poses_and_bodies(tree, chain, locked)
+        return _assemble(tree, chain, tool, locked, poses, bodies, gravity)
 
 
 # --------------------------------------------------------------------------- parsing
@@ -115,13 +116,14 @@ def _parse(where: str):
     import yourdfpy
 
     try:
-        return yourdfpy.URDF.load(
-            where,
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_meshes=False,
-            load_collision_meshes=False,
-        )
+        with np.errstate(all="ignore"):  # non-finite origins are refused by name later, not warned about
+            return yourdfpy.URDF.load(
+                where,
+                build_scene_graph=False,
+                build_collision_scene_graph=False,
+                load_meshes=False,
+                load_collision_meshes=False,
+            )
     except (ValueError, KeyError, AttributeError, TypeError, IndexError) as exc:
         raise RobotDescriptionError(f"{where}: cannot read URDF ({type(exc).__name__}: {exc})") from exc
 
@@ -429,11 +431,33 @@ def _merge(parts):
     return mass, com, 0.5 * (inertia + inertia.T)
 
 
-def _limit(value, default: float) -> float:
+def _limit(value, default: float, where: str) -> float:
+    """A joint limit attribute: ``default`` when absent; a given value must be finite."""
     if value is None:
         return default
     value = float(value)
-    return value if np.isfinite(value) else default
+    if not np.isfinite(value):
+        raise RobotDescriptionError(f"{where} = {value!r}; expected a finite number (leave the attribute out "
+                                    f"for no limit)")
+    return value
+
+
+#: Largest accepted |coordinate| of a joint, centre of mass or tool point, m; largest mass, kg;
+#: largest principal moment, kg·m². Far beyond any robot, far below where A(q) overflows.
+SANE_LENGTH_M = 1e6
+SANE_MASS_KG = 1e9
+SANE_INERTIA = 1e15
+
+
+def _check_sane(where: str, what: str, values, bound: float, unit: str) -> None:
+    """Refuse non-finite or absurd model data, e.g. an origin of 1e308 (its inertia overflows)."""
+    array = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(array)):
+        raise RobotDescriptionError(f"{where}: {what} is not finite ({array.tolist()!r}); check the origins, "
+                                    f"masses and inertias")
+    if np.any(np.abs(array) > bound):
+        raise RobotDescriptionError(f"{where}: {what} = {array.tolist()!r} exceeds {bound:g} {unit} in magnitude; "
+                                    f"check the units (m, kg, kg·m²) of the origins, masses and inertias")
 
 
 def _assemble(tree, chain, tool, locked, poses, bodies, gravity) -> ChainModel:
@@ -467,18 +491,29 @@ def _assemble(tree, chain, tool, locked, poses, bodies, gravity) -> ChainModel:
     inertia = np.array([tensor for _, _, tensor in merged])
     next_points = np.vstack([origins[1:], tool_point[None, :]])
 
+    for i, joint in enumerate(chain):
+        _check_sane(where, f"joint {joint.name!r}: its position in the base frame at q = 0", origins[i],
+                    SANE_LENGTH_M, "m")
+        _check_sane(where, f"joint {joint.name!r}: its axis", axes[i], 1.0 + 1e-9, "")
+        moved = f"link {joint.child!r} (moved by joint {joint.name!r})"
+        _check_sane(where, f"{moved}: the mass", mass[i], SANE_MASS_KG, "kg")
+        _check_sane(where, f"{moved}: the centre of mass", coms[i], SANE_LENGTH_M, "m")
+        _check_sane(where, f"{moved}: the inertia about the centre of mass", inertia[i], SANE_INERTIA, "kg·m²")
+    _check_sane(where, f"the tool point (link {tool!r})", tool_point, SANE_LENGTH_M, "m")
+
     lower, upper, effort, velocity = [], [], [], []
     for joint in chain:
         limit = joint.limit
+        at = f"{where}: joint {joint.name!r}: <limit"
         if joint.type == "continuous" or limit is None:
             lower.append(-np.inf)
             upper.append(np.inf)
         else:
-            lower.append(_limit(limit.lower, -np.inf))
-            upper.append(_limit(limit.upper, np.inf))
+            lower.append(_limit(limit.lower, -np.inf, f"{at} lower>"))
+            upper.append(_limit(limit.upper, np.inf, f"{at} upper>"))
         # URDF requires effort/velocity; generators write 0 for "unknown": treat ≤ 0 as absent.
-        e = _limit(limit.effort, np.inf) if limit is not None else np.inf
-        v = _limit(limit.velocity, np.inf) if limit is not None else np.inf
+        e = _limit(limit.effort, np.inf, f"{at} effort>") if limit is not None else np.inf
+        v = _limit(limit.velocity, np.inf, f"{at} velocity>") if limit is not None else np.inf
         effort.append(e if e > 0 else np.inf)
         velocity.append(v if v > 0 else np.inf)
 

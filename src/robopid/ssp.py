@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import atexit
 import json
+import math
 import os
 import re
 import shutil
@@ -504,7 +505,16 @@ def _parse_value(type_name: str, text: str, where: str):
     return text
 
 
-def read_ssp(path, step_size_s: float | None = None, scheme=None) -> SspSystem:
+def _attribute(path, element, name: str, convert, expected: str, default=None):
+    """Attribute ``name`` of an SSD element converted, or an SspError naming it and the value."""
+    text = element.get(name, default)
+    try:
+        return convert(text)
+    except (TypeError, ValueError):
+        raise SspError(f"{path}: <{element.tag.split('}')[-1]} {name}={text!r}>: expected {expected}") from None
+
+
+def read_ssp(path, step_size_s: float | None = None, scheme=None, allow_external_sources: bool = False) -> SspSystem:
     """Read an SSP 1.0 archive into the master's System and Experiment.
 
     Parameters
@@ -515,6 +525,9 @@ def read_ssp(path, step_size_s: float | None = None, scheme=None) -> SspSystem:
         Communication step, s (default: the robopid annotation's ``stepSize``).
     scheme : CouplingScheme or str, optional
         Default: the annotation's ``algorithm``, else Jacobi (fmpy's SSP loop).
+    allow_external_sources : bool
+        Load components whose ``source`` lies outside the archive (absolute or ``../``), with a
+        warning naming each. Default False: refused (an FMU carries native code).
 
     Returns
     -------
@@ -538,15 +551,26 @@ def read_ssp(path, step_size_s: float | None = None, scheme=None) -> SspSystem:
     path = Path(path)
     if not path.is_file():
         raise SspError(f"SSP archive {str(path)!r} does not exist")
+    from robopid.untrusted import check_archive
+
     try:
-        ssd = read_ssd(str(path), validate=True)
         with zipfile.ZipFile(path) as z:
+            check_archive(path, z, SspError, what="SSP archive")
+            if "SystemStructure.ssd" not in z.namelist():
+                raise SspError(f"{path}: no SystemStructure.ssd in the archive")
+            bad = z.testzip()
+            if bad is not None:
+                raise SspError(f"{path}: archive member {bad!r} is corrupt (bad CRC)")
             root = ET.fromstring(z.read("SystemStructure.ssd"))
-    except zipfile.BadZipFile:
-        raise SspError(f"{path}: not an SSP archive (not a ZIP file)") from None
-    except KeyError:
-        raise SspError(f"{path}: no SystemStructure.ssd in the archive") from None
-    except Exception as exc:  # lxml/fmpy schema errors
+        ssd = read_ssd(str(path), validate=True)
+    except SspError:
+        raise
+    except zipfile.BadZipFile as exc:
+        raise SspError(f"{path}: not an SSP archive (not a readable ZIP file: {exc})") from None
+    except KeyError as exc:  # a member the SSD names (an .ssv file) is not in the archive
+        detail = exc.args[0] if exc.args else exc
+        raise SspError(f"{path}: {detail} (a file the SystemStructure.ssd refers to)") from None
+    except Exception as exc:  # lxml/fmpy schema errors, XML syntax errors
         raise SspError(f"{path}: {exc}") from None
 
     top = ssd.system
@@ -558,17 +582,37 @@ def read_ssp(path, step_size_s: float | None = None, scheme=None) -> SspSystem:
         if el.type not in (None, "application/x-fmu-sharedlibrary"):
             raise SspError(f"{path}: component '{el.name}' has type {el.type!r}; expected application/x-fmu-sharedlibrary")
 
+    from robopid.untrusted import check_archive, is_inside
+
     tmp = tempfile.mkdtemp(prefix="robopid-ssp-")
     _extract_dirs.append(tmp)
-    with zipfile.ZipFile(path) as z:
-        for member in z.namelist():
-            if member.startswith("/") or ".." in Path(member).parts or "\\" in member:
-                raise SspError(f"{path}: unsafe archive member name {member!r}")
-        z.extractall(tmp)
+    try:
+        with zipfile.ZipFile(path) as z:
+            check_archive(path, z, SspError, what="SSP archive")
+            z.extractall(tmp)
+    except SspError:
+        raise
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:  # a bad CRC, a truncated member
+        raise SspError(f"{path}: the archive cannot be extracted: {exc}") from None
 
     descs = {}
     for el in top.elements:
-        fmu_path = Path(tmp) / el.source
+        source = str(el.source or "")
+        if source.startswith("file:"):
+            source = source[5:].lstrip("/") if not source.startswith("file:/") else source[5:]
+        inside = not (source.startswith("/") or "\\" in source) and is_inside(tmp, Path(tmp) / source)
+        if not inside:
+            if not allow_external_sources:
+                raise SspError(f"{path}: component '{el.name}': source {el.source!r} lies outside the archive; an "
+                               f"FMU carries native code, so robopid loads only the archive's own FMUs (pass "
+                               f"allow_external_sources=True / --allow-external-fmu to load it anyway)")
+            import warnings
+
+            fmu_path = Path(source) if Path(source).is_absolute() else (Path(path).parent / source)
+            warnings.warn(f"{path}: component '{el.name}' loads the FMU {str(fmu_path.resolve())!r} from outside "
+                          f"the archive (allowed by the caller)", RuntimeWarning, stacklevel=2)
+        else:
+            fmu_path = Path(tmp) / source
         if not fmu_path.is_file():
             raise SspError(f"{path}: component '{el.name}': source {el.source!r} is not in the archive")
         descs[el.name] = (fmu_path, load_fmu(fmu_path))
@@ -626,27 +670,39 @@ def read_ssp(path, step_size_s: float | None = None, scheme=None) -> SspSystem:
     start, stop, step, algorithm, record, every, variant = 0.0, 1.0, None, None, None, 1, ssd.name
     exp = root.find("ssd:DefaultExperiment", _NS)
     if exp is not None:
-        start = float(exp.get("startTime", 0.0))
-        stop = float(exp.get("stopTime", 1.0))
+        start = _attribute(path, exp, "startTime", float, "a time in s", default="0.0")
+        stop = _attribute(path, exp, "stopTime", float, "a time in s", default="1.0")
         ann = exp.find(f"ssd:Annotations/ssc:Annotation[@type='{_ANNOTATION_TYPE}']/{{{_NS_ROBOPID}}}Experiment", _NS)
         if ann is not None:
-            step = float(ann.get("stepSize")) if ann.get("stepSize") else None
+            step = _attribute(path, ann, "stepSize", float, "a step size in s") if ann.get("stepSize") else None
             algorithm = ann.get("algorithm")
-            every = int(ann.get("recordEvery", 1))
+            every = _attribute(path, ann, "recordEvery", int, "a whole number >= 1", default="1")
+            if every < 1:
+                raise SspError(f"{path}: {_ANNOTATION_TYPE} recordEvery = {every}; expected a whole number >= 1")
             record = tuple(ann.get("record", "").split()) or None
             variant = ann.get("variant", variant)
         osp = exp.find(f"ssd:Annotations/ssc:Annotation[@type='com.opensimulationplatform']/"
                        f"{{{_NS_OSP}}}Algorithm/{{{_NS_OSP}}}FixedStepAlgorithm", _NS)
         if step is None and osp is not None and osp.get("baseStepSize"):
-            step = float(osp.get("baseStepSize"))
+            step = _attribute(path, osp, "baseStepSize", float, "a step size in s")
     if step_size_s is not None:
         step = float(step_size_s)
     if step is None:
         raise SspError(f"{path}: no step size (no {_ANNOTATION_TYPE} annotation); pass step_size_s")
+    if not (math.isfinite(step) and step > 0):
+        raise SspError(f"{path}: step size {step!r} s; expected a finite value > 0")
+    if not (math.isfinite(start) and math.isfinite(stop) and stop > start):
+        raise SspError(f"{path}: DefaultExperiment startTime = {start!r}, stopTime = {stop!r}; expected finite "
+                       f"times with stopTime > startTime")
     if scheme is None:
         scheme = algorithm or CouplingScheme.JACOBI
+    try:
+        scheme = CouplingScheme(scheme)
+    except ValueError:
+        raise SspError(f"{path}: coupling algorithm {scheme!r}; expected one of "
+                       f"{', '.join(s.value for s in CouplingScheme)}") from None
     return SspSystem(ssd.name, variant, System(components, connections),
-                     Experiment(start, stop, step, CouplingScheme(scheme)), record, every)
+                     Experiment(start, stop, step, scheme), record, every)
 
 
 # ----------------------------------------------------------------------------- fmpy semantics

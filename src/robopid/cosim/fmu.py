@@ -24,6 +24,8 @@ from typing import Mapping
 
 import fmpy
 from fmpy import extract, read_model_description
+
+from ..untrusted import check_archive
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -109,23 +111,6 @@ def _remove_unzip_dirs() -> None:
         shutil.rmtree(directory, ignore_errors=True)
 
 
-def _check_member_names(path: Path, names: list[str]) -> None:
-    """Refuse archive members that would land outside the extraction directory."""
-    for name in names:
-        pure = PurePosixPath(name)
-        if (
-            "\\" in name
-            or name.startswith("/")
-            or ":" in name
-            or ".." in pure.parts
-            or "\x00" in name
-        ):
-            raise FmuFileError(
-                f"{path}: unsafe member name {name!r} in the archive "
-                "(absolute, drive letter, backslash or '..'); refusing to extract"
-            )
-
-
 def load_fmu(path: str | os.PathLike) -> FmuDescription:
     """Read, check and extract an FMI 2.0 Co-Simulation FMU (once per file content).
 
@@ -183,12 +168,15 @@ def check_fmu(path: str | os.PathLike, require_binary: bool = True):
     try:
         with zipfile.ZipFile(path) as archive:
             names = archive.namelist()
+            # names, symlinks, sizes and ratios before anything is decompressed (robopid.untrusted)
+            check_archive(path, archive, FmuFileError, what="FMU")
             corrupt = archive.testzip()
+    except FmuFileError:
+        raise
     except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:  # ValueError/EOFError: truncated members
         raise FmuFileError(f"{path}: not a valid FMU (corrupt or not a ZIP archive: {exc})") from None
     if corrupt is not None:
         raise FmuFileError(f"{path}: corrupt archive member {corrupt!r}")
-    _check_member_names(path, names)
     if "modelDescription.xml" not in names:
         raise FmuFileError(f"{path}: no modelDescription.xml in the archive")
     try:  # the version first: FMI 1.0/3.0 descriptions are not 2.0 documents to validate

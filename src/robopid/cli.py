@@ -196,8 +196,16 @@ def _run_ssp(args: argparse.Namespace) -> int:
     from robopid.cosim.errors import CosimConfigError, CosimError
     from robopid.ssp import SspError, run_ssp
 
+    from robopid.scenario import apply_archive_options
+
     try:
-        path = run_ssp(args.scenario, args.out, progress=args.progress)
+        apply_archive_options(args)
+    except ValueError as exc:
+        print(f"{PROG} run: {exc}", file=sys.stderr)
+        return 2
+    try:
+        path = run_ssp(args.scenario, args.out, progress=args.progress,
+                       allow_external_sources=args.allow_external_fmu)
     except (SspError, CosimConfigError) as exc:
         print(f"{PROG} run: {exc}", file=sys.stderr)
         return 2

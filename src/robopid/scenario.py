@@ -1721,15 +1721,40 @@ def configure_run_parser(parser) -> None:
     parser.add_argument("--resume", action="store_true",
                         help="keep the variants already in DIR/results.csv and run only the others")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    limits = parser.add_argument_group("untrusted archives (FMUs, SSP; see robopid.untrusted)")
+    limits.add_argument("--max-extract-mb", type=float, metavar="MB", default=None,
+                        help="largest uncompressed size of one archive (default 2048 MiB)")
+    limits.add_argument("--max-compression-ratio", type=float, metavar="R", default=None,
+                        help="largest compression ratio of a member above 1 MiB (default 200)")
+    limits.add_argument("--max-archive-members", type=int, metavar="N", default=None,
+                        help="most members in one archive (default 20000)")
+    limits.add_argument("--allow-external-fmu", action="store_true",
+                        help="SSP only: load components whose source lies outside the archive (warned)")
+
+
+def apply_archive_options(args) -> None:
+    """The archive limits of ``robopid run`` for this process (ValueError for a bad value)."""
+    from robopid.untrusted import set_extract_limits
+
+    set_extract_limits(max_extract_mb=args.max_extract_mb, max_ratio=args.max_compression_ratio,
+                       max_members=args.max_archive_members)
 
 
 def run_from_args(args) -> int:
     """Implementation of ``robopid run`` for parsed arguments (see `configure_run_parser`)."""
     from robopid.metrics import format_metrics_markdown
 
+    from robopid.untrusted import safe_path_component
+
+    try:
+        apply_archive_options(args)
+    except ValueError as exc:
+        print(f"robopid run: {exc}", file=sys.stderr)
+        return 2
     try:
         scenario = load_scenario(args.scenario)
-        out = Path(args.out) if args.out else Path("results") / scenario.name
+        # the name comes from the file: one safe folder name under results/, never a path
+        out = Path(args.out) if args.out else Path("results") / safe_path_component(scenario.name, "scenario")
         report = run_scenario(scenario, out, progress=args.progress, resume=args.resume)
     except ScenarioError as exc:
         print(f"robopid run: {exc}", file=sys.stderr)

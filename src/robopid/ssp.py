@@ -746,7 +746,7 @@ def simulate_fmpy_semantics(system, experiment, record=None):
 # ----------------------------------------------------------------------------- run
 
 
-def run_ssp(path, out_dir=None, progress: bool = True) -> Path:
+def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: bool = False) -> Path:
     """``robopid run OUT.ssp``: simulate an SSP archive with the master, write ``results.csv``.
 
     Parameters
@@ -754,7 +754,9 @@ def run_ssp(path, out_dir=None, progress: bool = True) -> Path:
     path : str or Path
         The archive.
     out_dir : str or Path, optional
-        Output directory (default ``results/<SSD name>``).
+        Output directory (default ``results/<SSD name>``, the name made one safe folder name).
+    allow_external_sources : bool
+        See :func:`read_ssp`.
     progress : bool
         tqdm progress bar on stderr.
 
@@ -765,8 +767,11 @@ def run_ssp(path, out_dir=None, progress: bool = True) -> Path:
     """
     from robopid.cosim import simulate, write_results_csv
 
-    ssp = read_ssp(path)
-    out = Path(out_dir) if out_dir else Path("results") / ssp.name
+    from robopid.untrusted import safe_path_component
+
+    ssp = read_ssp(path, allow_external_sources=allow_external_sources)
+    # the name comes from the archive (anyone's): one safe folder name under results/, never a path
+    out = Path(out_dir) if out_dir else Path("results") / safe_path_component(ssp.name, "ssp")
     out.mkdir(parents=True, exist_ok=True)
     bar = None
     cb = None

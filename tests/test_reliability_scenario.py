@@ -510,3 +510,65 @@ def test_unwritable_output_is_one_line_and_exit_1(toy, tmp_path):
     proc = robopid_run(path, "--out", blocker / "out")
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert f"robopid run: cannot write the results: " in proc.stderr and "not_a_dir" in proc.stderr
+
+
+# -- absurd experiment settings and memory (docs/reliability.md "Bounded work and memory") -------
+EXPERIMENT = """
+[components.plant]
+fmu = "{fmus}/RelPlant.fmu"
+[components.controller]
+fmu = "{fmus}/RelController.fmu"
+[experiment]
+{experiment}
+[record]
+variables = ["plant.q"]
+{record}
+"""
+
+
+@pytest.mark.parametrize("experiment, key, message", [
+    ("stop = inf\nstep = 0.1", "experiment.stop", "must be a finite number of seconds, got inf"),
+    ("stop = 1.0\nstep = nan", "experiment.step", "must be a finite number of seconds, got nan"),
+    ("start = -inf\nstop = 1.0\nstep = 0.1", "experiment.start", "must be a finite number of seconds, got -inf"),
+    ("stop = 1e6\nstep = 1e-9", "experiment.step", "would allocate about"),
+])
+def test_absurd_experiment_settings_are_refused_with_the_key_named(toy, tmp_path, experiment, key, message):
+    path = tmp_path / "absurd.toml"
+    path.write_text(EXPERIMENT.format(fmus=toy.as_posix(), experiment=experiment, record=""))
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(path.read_text(), path)
+    got = [(p.key, p.message) for p in info.value.problems]
+    assert any(k == key and message in m for k, m in got), got
+    proc = robopid_run(path, "--out", tmp_path / "out")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and message in proc.stderr
+
+
+def test_the_memory_limit_is_the_users_to_change(toy, tmp_path):
+    """1e7 steps recorded every step: about 0.4 GB up front. Refused under a 100 MB limit, with
+    what to change; recording every 1000th step fits."""
+    path = tmp_path / "long.toml"
+    path.write_text(EXPERIMENT.format(fmus=toy.as_posix(), experiment="stop = 1e4\nstep = 1e-3", record=""))
+    proc = robopid_run(path, "--out", tmp_path / "out", "--max-memory-mb", "100")
+    assert proc.returncode == 2, proc.stderr
+    assert "would allocate about" in proc.stderr and "more than the limit of 0.0977 GiB" in proc.stderr
+    assert "record every more steps" in proc.stderr and "--max-memory-mb" in proc.stderr
+    assert not (tmp_path / "out").exists()
+    from robopid.cosim.master import estimate_run_memory
+
+    assert estimate_run_memory(10**7, 3, 1000) < 100 * 2**20 < estimate_run_memory(10**7, 3, 1)
+
+
+def test_the_master_refuses_before_allocating_and_never_builds_per_step_lists(toy):
+    import tracemalloc
+
+    from robopid.cosim import simulate
+    from robopid.cosim.errors import ExperimentError
+    from robopid.cosim.master import Component, Experiment, System
+
+    system = System([Component("plant", toy / "RelPlant.fmu")], [])
+    tracemalloc.start()
+    with pytest.raises(ExperimentError, match=r"1e\+09 steps|1000000000 steps"):
+        simulate(system, Experiment(0.0, 1e6, 1e-3), record=["plant.q[1]"], max_memory_bytes=2**30)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 50 * 2**20  # refused before the 8 GB of the time grid (and no list of 1e9 ints)

@@ -546,6 +546,11 @@ def _parse_experiment(doc, ck: _Checker) -> ExperimentSpec:
         ck.add(f"{p}.algorithm", f"expected 'gauss-seidel' or 'jacobi', got {algorithm!r}"
                f"{_suggest(str(algorithm), ('gauss-seidel', 'jacobi'))}")
         algorithm = "gauss-seidel"
+    for key, value in (("start", start), ("stop", stop), ("step", step)):
+        if value is not None and not math.isfinite(value):
+            ck.add(f"{p}.{key}", f"must be a finite number of seconds, got {value!r}")
+    if not all(v is None or math.isfinite(v) for v in (start, stop, step)):
+        return ExperimentSpec(stop=1.0, step=1.0, start=0.0, algorithm=algorithm)
     if step is not None and step <= 0:
         ck.add(f"{p}.step", f"must be > 0, got {step!r}")
     if stop is not None and start is not None and stop <= start:
@@ -555,6 +560,23 @@ def _parse_experiment(doc, ck: _Checker) -> ExperimentSpec:
         if abs(k - round(k)) > 1e-9 * max(1.0, k):
             ck.add(f"{p}.step", f"step {step!r} s does not divide the interval [{start!r}, {stop!r}] s")
     return ExperimentSpec(stop=stop or 1.0, step=step or 1.0, start=start or 0.0, algorithm=algorithm)
+
+
+def _check_memory(experiment: ExperimentSpec, record: RecordSpec, stimuli, comps, ck: _Checker) -> None:
+    """Refuse, before anything runs, a run that would allocate more than the memory limit up
+    front (robopid.cosim.master.check_run_memory), naming the keys to change."""
+    from robopid.cosim.errors import ExperimentError
+    from robopid.cosim.master import check_run_memory
+
+    if ck.problems or experiment.step <= 0:
+        return
+    n_steps = int(round((experiment.stop - experiment.start) / experiment.step))
+    # "all outputs": at least one per component is known without the FMUs; 64 is a fair guess
+    n_recorded = len(record.variables) if isinstance(record.variables, tuple) else max(64, 8 * len(comps))
+    try:
+        check_run_memory(n_steps, n_recorded, max(1, int(record.every)), len(stimuli))
+    except ExperimentError as exc:
+        ck.add("experiment.step", str(exc))
 
 
 def _parse_record(doc, ck: _Checker, comps) -> RecordSpec:
@@ -766,6 +788,7 @@ def parse_scenario(text: str, path="<string>", check_fmus: bool = True) -> Scena
     variants = _parse_variants(doc, ck, comps, base)
     metrics = _parse_metrics(doc, ck, stimuli)
     figures = _parse_figures(doc, ck)
+    _check_memory(experiment, record, stimuli, comps, ck)
     if metrics.disturbance_time is not None and not experiment.start < metrics.disturbance_time < experiment.stop:
         ck.add("metrics.disturbance_time",
                f"{metrics.disturbance_time!r} s outside the experiment ({experiment.start!r}, {experiment.stop!r}) s")
@@ -1721,6 +1744,9 @@ def configure_run_parser(parser) -> None:
     parser.add_argument("--resume", action="store_true",
                         help="keep the variants already in DIR/results.csv and run only the others")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    parser.add_argument("--max-memory-mb", type=float, metavar="MB", default=None,
+                        help="largest memory one run may allocate before its first step (default: half the "
+                             "machine's memory; also ROBOPID_MAX_MEMORY_MB)")
     limits = parser.add_argument_group("untrusted archives (FMUs, SSP; see robopid.untrusted)")
     limits.add_argument("--max-extract-mb", type=float, metavar="MB", default=None,
                         help="largest uncompressed size of one archive (default 2048 MiB)")
@@ -1733,11 +1759,15 @@ def configure_run_parser(parser) -> None:
 
 
 def apply_archive_options(args) -> None:
-    """The archive limits of ``robopid run`` for this process (ValueError for a bad value)."""
+    """The archive and memory limits of ``robopid run`` for this process (ValueError for a bad value)."""
     from robopid.untrusted import set_extract_limits
 
     set_extract_limits(max_extract_mb=args.max_extract_mb, max_ratio=args.max_compression_ratio,
                        max_members=args.max_archive_members)
+    if args.max_memory_mb is not None:
+        if not (args.max_memory_mb > 0 and math.isfinite(args.max_memory_mb)):
+            raise ValueError(f"--max-memory-mb {args.max_memory_mb!r}; expected a number of MiB > 0")
+        os.environ["ROBOPID_MAX_MEMORY_MB"] = repr(float(args.max_memory_mb))  # the variant processes too
 
 
 def run_from_args(args) -> int:

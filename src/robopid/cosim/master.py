@@ -27,6 +27,50 @@ from robopid.cosim.stimuli import Signal
 _GET_FUNCTION = {"Real": "get_real", "Integer": "get_integer", "Enumeration": "get_integer", "Boolean": "get_boolean"}
 
 
+#: Share of the machine's memory one run may allocate before its first step (see run_memory_limit).
+MEMORY_SHARE = 0.5
+
+
+def run_memory_limit() -> int:
+    """Bytes one run may allocate up front: $ROBOPID_MAX_MEMORY_MB, else MEMORY_SHARE of the
+    machine's physical memory (8 GiB where that cannot be read)."""
+    text = os.environ.get("ROBOPID_MAX_MEMORY_MB")
+    if text:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (value > 0 and math.isfinite(value)):
+            raise ExperimentError(f"environment variable ROBOPID_MAX_MEMORY_MB = {text!r}; expected a number of MiB > 0")
+        return int(value * 2**20)
+    try:
+        return int(MEMORY_SHARE * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2**30
+
+
+def estimate_run_memory(n_steps: int, n_recorded: int, record_every: int = 1, n_stimuli: int = 0) -> int:
+    """Bytes a run allocates before its first step: the time grid and each stimulus sampled on
+    it (N + 1 float64 each), the recorded rows (N / every + 1, each ``n_recorded`` values plus
+    time and step index)."""
+    grid = (n_steps + 1) * 8 * (1 + n_stimuli)
+    rows = n_steps // record_every + 2
+    return grid + rows * 8 * (n_recorded + 2)
+
+
+def check_run_memory(n_steps: int, n_recorded: int, record_every: int = 1, n_stimuli: int = 0,
+                     limit_bytes: int | None = None) -> None:
+    """Raise ExperimentError, saying what to change, when a run would allocate more than the limit."""
+    need = estimate_run_memory(n_steps, n_recorded, record_every, n_stimuli)
+    limit = run_memory_limit() if limit_bytes is None else int(limit_bytes)
+    if need > limit:
+        raise ExperimentError(
+            f"this run would allocate about {need / 2**30:.3g} GiB before its first step ({n_steps} steps, "
+            f"{n_recorded} recorded variables every {record_every} step(s), {n_stimuli} stimuli), more than the "
+            f"limit of {limit / 2**30:.3g} GiB: shorten the run, raise the step size, record fewer variables or "
+            f"record every more steps, or raise the limit (ROBOPID_MAX_MEMORY_MB, robopid run --max-memory-mb)")
+
+
 @dataclass(frozen=True)
 class Component:
     """One FMU instance in a system.
@@ -294,6 +338,7 @@ def simulate(
     record_every: int = 1,
     progress: Callable[[int, int], None] | None = None,
     observers: Sequence[Observer] = (),
+    max_memory_bytes: int | None = None,
 ) -> Results:
     """Run ``system`` over ``experiment`` and return the recorded time series.
 
@@ -314,6 +359,9 @@ def simulate(
         Objects with any of ``simulation_initialized(start_s, n_steps)``,
         ``step_complete(step_index, time_s)`` (after every base step) and
         ``simulation_complete(results)``.
+    max_memory_bytes : int, optional
+        Refuse (ExperimentError) a run that would allocate more than this before its first step
+        (default :func:`run_memory_limit`: ``$ROBOPID_MAX_MEMORY_MB`` or half the machine's memory).
 
     Returns
     -------
@@ -372,6 +420,7 @@ def simulate(
     if scheme is CouplingScheme.GAUSS_SEIDEL:
         feedthrough_order(names, read_outputs, deps, system.connections)  # raises before instantiating
 
+    check_run_memory(n_steps, len(record), record_every, len(system.stimulus_list()), max_memory_bytes)
     times = experiment.start_s + experiment.step_size_s * np.arange(n_steps + 1)
     input_bias: dict[tuple[str, str], np.ndarray] = {}
     for target, signal in system.stimulus_list():
@@ -381,9 +430,9 @@ def simulate(
             raise SystemCheckError([f"stimulus on {target!r}: sample() returned shape {sampled.shape}, expected {times.shape}"])
         input_bias[key] = input_bias.get(key, 0.0) + sampled
 
-    indices = list(range(0, n_steps + 1, record_every))
+    indices = np.arange(0, n_steps + 1, record_every, dtype=np.int64)
     if indices[-1] != n_steps:
-        indices.append(n_steps)
+        indices = np.append(indices, np.int64(n_steps))
     recorder = Recorder(record, indices, experiment.start_s, experiment.step_size_s)
 
     instances: list[FmuInstance] = []
@@ -456,4 +505,5 @@ def _step_callback(observers, progress, n_steps):
     return step_complete
 
 
-__all__ = ["Component", "Experiment", "System", "Observer", "simulate", "default_record"]
+__all__ = ["Component", "Experiment", "System", "Observer", "simulate", "default_record", "estimate_run_memory",
+           "check_run_memory", "run_memory_limit"]

@@ -9,6 +9,7 @@ can fail at a chosen time (``fail_at_s``), crash its process (``mass_factor < 0`
 
 from __future__ import annotations
 
+import re
 import os
 import signal
 import subprocess
@@ -572,3 +573,28 @@ def test_the_master_refuses_before_allocating_and_never_builds_per_step_lists(to
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert peak < 50 * 2**20  # refused before the 8 GB of the time grid (and no list of 1e9 ints)
+
+
+def test_labels_with_pipes_and_newlines_keep_summary_tables_whole_and_files_get_the_umask_mode(toy, tmp_path):
+    from robopid.files import default_file_mode
+
+    path = write(tmp_path, toy, [("a|b", {"plant.mass_factor": [1.0]}), ("two\\nlines", {"plant.mass_factor": [1.1]})],
+                 stop=0.5)
+    out = tmp_path / "out"
+    proc = robopid_run(path, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    summary = (out / "summary.md").read_text()
+    assert "two\nlines" not in summary and "two\\nlines" in summary
+    lines = summary.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| variant | joint |"))
+    table = []
+    for line in lines[start:]:
+        if not line.startswith("|"):
+            break
+        table.append(line)
+    assert len(table) == 2 + 2  # header, separator, one joint x two variants
+    columns = {len(re.findall(r"(?<!\\)\|", line)) for line in table}
+    assert len(columns) == 1, table  # every row of the metrics table has the header's cell count
+    assert any(line.startswith("| a\\|b |") for line in table) and any("| two\\nlines |" in line for line in table)
+    for name in ("summary.md", "results.csv"):
+        assert (out / name).stat().st_mode & 0o777 == default_file_mode(), name

@@ -414,14 +414,16 @@ def _fmt(x: float) -> str:
 
 def format_metrics_markdown(rows: Sequence[MetricsRow], joint_symbol: str = "q") -> str:
     """Render metrics rows as a GitHub-flavoured markdown table (one line per variant × joint)."""
+    from robopid.markdown import md_cell
+
     names = [f.name for f in fields(StepMetrics)]
-    head = "| variant | joint | " + " | ".join(_HEADERS[n] for n in names) + " |"
+    head = "| variant | joint | " + " | ".join(md_cell(_HEADERS[n]) for n in names) + " |"
     sep = "|" + "---|" * (len(names) + 2)
     lines = [head, sep]
     for row in rows:
         vals = asdict(row.metrics)
         lines.append(
-            f"| {row.variant} | {joint_symbol}{row.joint} | " + " | ".join(_fmt(vals[n]) for n in names) + " |"
+            f"| {md_cell(row.variant)} | {joint_symbol}{row.joint} | " + " | ".join(_fmt(vals[n]) for n in names) + " |"
         )
     return "\n".join(lines) + "\n"
 

@@ -1196,6 +1196,8 @@ def _write_text_atomic(path: Path, text: str) -> None:
     """Write ``text`` to a temporary file next to ``path``, then rename it over ``path``."""
     import tempfile
 
+    from robopid.files import publish
+
     with tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False,
                                      encoding="utf-8") as fh:
         tmp = fh.name
@@ -1207,7 +1209,7 @@ def _write_text_atomic(path: Path, text: str) -> None:
             fh.close()
             os.unlink(tmp)
             raise
-    os.replace(tmp, path)
+    publish(tmp, path)
 
 
 def _signal(stim: StimulusSpec):
@@ -1435,6 +1437,8 @@ def _columns(runs) -> dict:
 
 def _tuning_lines(resolved: ResolvedScenario) -> list[str]:
     """Gains, Ms and Mn for every distinct controller λ of the variants (markdown lines)."""
+    from robopid.markdown import md_cell
+
     lambdas: dict[float, list[str]] = {}
     for label, comps in resolved.parameters.items():
         for name, values in comps.items():
@@ -1455,10 +1459,10 @@ def _tuning_lines(resolved: ResolvedScenario) -> list[str]:
             g = lambda_tuning(lam)
             ms0, msh, mn = max_sensitivity(g), max_sensitivity(g, h), noise_sensitivity(g)
         except RobopidError as exc:
-            lines.append(f"| {lam:g} | {exc} | | | | | | | {', '.join(labels)} |")
+            lines.append(f"| {lam:g} | {md_cell(exc)} | | | | | | | {md_cell(', '.join(labels))} |")
             continue
         lines.append(f"| {lam:g} | {g.kp:.6g} | {g.ki:.6g} | {g.kd:.6g} | {g.Tf:.6g} | {ms0:.4f} | {msh:.4f} "
-                     f"| {mn:.6g} | {', '.join(labels)} |")
+                     f"| {mn:.6g} | {md_cell(', '.join(labels))} |")
     lines.append("")
     lines.append(f"Ms sampled: the loop sampled at the communication step h = {h:g} s (ZOH).")
     return lines
@@ -1466,6 +1470,7 @@ def _tuning_lines(resolved: ResolvedScenario) -> list[str]:
 
 def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path, resumed=(),
              interrupted: str | None = None, partial_csv: Path | None = None) -> str:
+    from robopid.markdown import md_code, md_line
     from robopid.metrics import format_metrics_markdown
 
     sc = resolved.scenario
@@ -1486,9 +1491,9 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
     lines += ["", "## Variants", ""]
     if resumed:
         lines += [f"Resumed (`--resume`): {len(resumed)} variant(s) kept from the previous run, not re-run: "
-                  + ", ".join(f"`{lab}`" for lab in resumed), ""]
+                  + ", ".join(md_code(lab) for lab in resumed), ""]
     if interrupted is not None:
-        lines += [f"**INTERRUPTED** (SIGINT) during variant `{interrupted}`: results.csv holds the completed "
+        lines += [f"**INTERRUPTED** (SIGINT) during variant {md_code(interrupted)}: results.csv holds the completed "
                   "variants only; run again with `--resume` to finish.", ""]
     for v in sc.variants:
         if v.label in resumed:
@@ -1500,10 +1505,10 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
         elif interrupted is not None and v.label not in failures:
             status = "not run (interrupted)"
         else:
-            status = f"**FAILED**: {failures.get(v.label, 'not run')}"
+            status = f"**FAILED**: {md_line(failures.get(v.label, 'not run'))}"
         ov = ", ".join([f"{k} FMU = {f.name}" for k, f in v.fmus.items()]
                        + [f"{k} = {val!r}" for k, val in v.overrides.items()]) or "no overrides"
-        lines.append(f"- `{v.label}`: {ov} — {status}")
+        lines.append(f"- {md_code(v.label)}: {md_line(ov)} — {status}")
     tuning = _tuning_lines(resolved)
     if tuning:
         lines += ["", "## Controller tuning (eq 25), Ms (eq 27), Mn (eq 26)", ""] + tuning
@@ -1519,12 +1524,12 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
         lines.append("No metrics (no completed variant, or no reference values).")
     for label, msg in failures.items():
         if label.startswith("metrics:"):
-            lines.append(f"- {label}: {msg}")
+            lines.append(f"- {md_line(label)}: {md_line(msg)}")
     if figures:
         lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     run_failures = {k: v for k, v in failures.items() if not k.startswith("metrics:")}
     if run_failures:
-        lines += ["", "## Failures", ""] + [f"- `{k}`: {v}" for k, v in run_failures.items()]
+        lines += ["", "## Failures", ""] + [f"- {md_code(k)}: {md_line(v)}" for k, v in run_failures.items()]
     if partial_csv is not None:
         lines += ["", f"Rows recorded before the failure of the failed variant(s) are in `{partial_csv.name}` "
                   "(not in results.csv)."]

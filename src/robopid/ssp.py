@@ -337,7 +337,9 @@ def export_ssp(scenario, out, variant: str | None = None) -> Path:
                 z.write(comp.fmu_path, f"resources/{comp.name}.fmu")
             if stim_fmu is not None:
                 z.write(stim_fmu, f"resources/{_STIM_MODEL}.fmu")
-        os.replace(tmp_out, out)
+        from robopid.files import publish
+
+        publish(tmp_out, out)
     return out
 
 

@@ -16,6 +16,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from robopid.files import publish
+
 from robopid.errors import DimensionError
 
 
@@ -154,7 +156,7 @@ def write_results_csv(path: str | os.PathLike, runs) -> Path:
                 handle.write(_format_block(str(label), results))
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(handle.name, path)
+        publish(handle.name, path)
     except BaseException:
         try:
             os.unlink(handle.name)

@@ -25,6 +25,7 @@ import tempfile
 from pathlib import Path
 
 from ..errors import RobopidError, RobotDescriptionError
+from ..files import publish
 from .model_description import rewrite_fmu
 from .python_record import RECORD_NAME, PythonRecordError, running_python_record
 from .robot_json import chain_to_dict, chain_to_json, joint_summary
@@ -384,8 +385,7 @@ def put_status_shim(fmu_path, model_identifier: str, status_shim: str = "auto") 
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
             for name, data in entries.items():
                 out.writestr(name, data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, fmu_path)
+        publish(tmp, fmu_path)
     except BaseException:
         os.unlink(tmp)
         raise

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import RobopidError
+from ..files import publish
 from .slave_base import _version_tuple
 from .python_record import RECORD_NAME, PythonRecord, PythonRecordError, describe_python, user_record_path
 
@@ -143,8 +144,7 @@ def _write_file(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
     with os.fdopen(fd, "w", encoding="utf-8") as handle:
         handle.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    publish(tmp, path)
 
 
 def prepare_fmu_python(fmu, python, target: str = "fmu", output=None, install: bool = True,

@@ -15,6 +15,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from ..files import publish
 from .variables import UNITS
 
 #: Capability flags set on the CoSimulation element.
@@ -141,12 +142,6 @@ def _model_structure(variables, index) -> ET.Element:
     return node
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def rewrite_fmu(fmu_path, variables, files=None, **metadata) -> None:
     """Replace modelDescription.xml inside ``fmu_path`` by its completed version.
 
@@ -173,8 +168,7 @@ def rewrite_fmu(fmu_path, variables, files=None, **metadata) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
             for name, data in entries:
                 zout.writestr(name, xml if name == "modelDescription.xml" else data)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; an FMU is for other tools
-        os.replace(tmp, fmu_path)
+        publish(tmp, fmu_path)  # mkstemp makes it private; an FMU is for other tools
     except BaseException:
         os.unlink(tmp)
         raise

@@ -203,15 +203,25 @@ def _run_ssp(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"{PROG} run: {exc}", file=sys.stderr)
         return 2
+    from robopid import interrupts
+
     try:
-        path = run_ssp(args.scenario, args.out, progress=args.progress,
-                       allow_external_sources=args.allow_external_fmu)
+        with interrupts.interruptible():  # outside the steps (loading, writing): at once
+            path = run_ssp(args.scenario, args.out, progress=args.progress,
+                           allow_external_sources=args.allow_external_fmu)
     except (SspError, CosimConfigError) as exc:
         print(f"{PROG} run: {exc}", file=sys.stderr)
         return 2
     except CosimError as exc:
         print(f"{PROG} run: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt as exc:
+        stopped = interrupts.as_run_interrupted(exc)
+        kept = getattr(stopped, "partial_csv", None)
+        print(f"{PROG} run: interrupted ({stopped.signal_name})"
+              + (f"; the rows recorded so far are in {kept}" if kept else "; nothing was recorded yet"),
+              file=sys.stderr)
+        return stopped.exit_code
     print(f"wrote {path}")
     return 0
 

@@ -30,3 +30,57 @@ def publish(tmp_path, path) -> None:
     """Give the finished temporary file ``tmp_path`` the default mode, then rename it to ``path``."""
     os.chmod(tmp_path, default_file_mode())
     os.replace(tmp_path, path)
+
+
+class FolderInUse(RuntimeError):
+    """Another run writes into the same output folder (the message names its process)."""
+
+
+LOCK_NAME = ".robopid.lock"
+
+
+class folder_lock:
+    """``with folder_lock(out_dir):`` — this process is the only run writing into ``out_dir``.
+
+    An advisory ``flock`` on ``out_dir/.robopid.lock``: the kernel releases it when the process
+    ends, however it ends, so a crashed or killed run never leaves it stuck. The file holds the
+    owner's PID (for the message) and is removed on release. Raises :class:`FolderInUse`.
+    """
+
+    def __init__(self, out_dir):
+        self.path = os.path.join(os.fspath(out_dir), LOCK_NAME)
+        self.fd = None
+
+    def __enter__(self):
+        import fcntl
+
+        for _ in range(10):  # the owner may remove the file between our open and our lock
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                owner = os.read(fd, 64).decode("ascii", "replace").strip() or "?"
+                os.close(fd)
+                raise FolderInUse(f"{os.path.dirname(self.path) or '.'} is in use by another robopid run (process "
+                                  f"{owner}); wait for it, or choose another --out") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+                self.fd = fd
+                return self
+            os.close(fd)  # we locked a file its owner had just removed: try the new one
+        raise FolderInUse(f"{self.path}: cannot take the output folder's lock")
+
+    def __exit__(self, *exc_info):
+        if self.fd is not None:
+            try:
+                os.unlink(self.path)
+            except OSError:
+                pass
+            os.close(self.fd)
+            self.fd = None
+        return False

@@ -1179,17 +1179,20 @@ class RunReport:
     resumed: tuple[str, ...] = ()
     interrupted: str | None = None
     partial_csv: Path | None = None
+    interrupted_by: str = "SIGINT"  #: "SIGINT" or "SIGTERM" when ``interrupted``
 
     @property
     def exit_code(self) -> int:
-        """0 when every variant completed, 1 when one failed, 130 after an interrupt (SIGINT, 128 + 2)."""
+        """0 when every variant completed, 1 when one failed, 130 / 143 after SIGINT / SIGTERM."""
         if self.interrupted is not None:
-            return EXIT_INTERRUPTED
+            return EXIT_TERMINATED if self.interrupted_by == "SIGTERM" else EXIT_INTERRUPTED
         return 1 if self.failures else 0
 
 
 #: exit code of ``robopid run`` after Ctrl-C / SIGINT (the shell convention 128 + SIGINT)
 EXIT_INTERRUPTED = 130
+#: exit code of ``robopid run`` after SIGTERM (128 + 15)
+EXIT_TERMINATED = 143
 
 
 def _write_text_atomic(path: Path, text: str) -> None:
@@ -1327,7 +1330,10 @@ def _variant_worker_main(job_file: str, result_file: str) -> int:  # pragma: no 
     import json
     import signal
 
+    from robopid import interrupts
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
     with open(job_file, encoding="utf-8") as fh:
         job = json.load(fh)
     outcome: dict = {"status": "done"}
@@ -1338,9 +1344,19 @@ def _variant_worker_main(job_file: str, result_file: str) -> int:  # pragma: no 
             print(f"progress {k} {n}", flush=True)
 
         system, experiment = system_from_job(job)
-        results = simulate(system, experiment, record=job["record"], record_every=job["record_every"],
-                           progress=progress)
+        # SIGTERM (the parent stopping the run, or the parent gone): stop between two steps and
+        # hand the rows recorded so far to the parent
+        with interrupts.interruptible(deferred=True):
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to decide
+            results = simulate(system, experiment, record=job["record"], record_every=job["record_every"],
+                               progress=progress)
         _save_results(results, result_file + ".npz")
+    except KeyboardInterrupt as exc:
+        outcome = {"status": "interrupted", "signal": getattr(exc, "signal_number", signal.SIGTERM)}
+        partial = getattr(exc, "partial_results", None)
+        if partial is not None and len(partial):
+            _save_results(partial, result_file + ".npz")
+            outcome["partial_rows"] = len(partial)
     except Exception as exc:  # reported to the parent, which lists it as the variant's failure
         outcome = {"status": "error", "kind": type(exc).__name__, "message": str(exc),
                    "time_s": getattr(exc, "time_s", None)}
@@ -1355,6 +1371,22 @@ def _variant_worker_main(job_file: str, result_file: str) -> int:  # pragma: no 
     return 0
 
 
+def _die_with_parent() -> None:  # pragma: no cover - runs in a child
+    """Linux: have the kernel send SIGTERM to this process when its parent dies (a killed
+    ``robopid run`` must not leave a simulation running)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, 15, 0, 0, 0)  # PR_SET_PDEATHSIG, SIGTERM
+        if os.getppid() == 1:  # the parent died before the call: nobody to report to
+            os._exit(1)
+    except (OSError, AttributeError):
+        pass
+
+
 class VariantFailed(RobopidError):
     """A variant's simulation failed (in a child process); ``time_s`` when the master knew it.
 
@@ -1366,6 +1398,25 @@ class VariantFailed(RobopidError):
         self.time_s = time_s
         self.partial_results = partial_results
         super().__init__(f"{kind}: {message}")
+
+
+def _stop_child(proc) -> None:
+    """SIGTERM the variant process (it stops between two steps and saves its rows), then wait:
+    10 s, then SIGKILL. Never leaves it running."""
+    import subprocess
+
+    from robopid import interrupts
+
+    with interrupts.interruptible(deferred=True):  # a second Ctrl-C must not abandon the child
+        try:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        finally:
+            interrupts._state["pending"] = None
 
 
 def _simulate_isolated(job: Mapping, progress):
@@ -1402,12 +1453,16 @@ def _simulate_isolated(job: Mapping, progress):
                         progress(int(parts[1]), int(parts[2]))
                 else:
                     sys.stdout.write(line)  # anything else the FMUs print
-        except BaseException:  # KeyboardInterrupt (or a failing progress callback): end the child first
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        except BaseException as exc:  # SIGINT/SIGTERM (or a failing progress callback): end the child first
+            _stop_child(proc)
+            if isinstance(exc, KeyboardInterrupt):  # with the rows the child recorded before it stopped
+                from robopid.interrupts import as_run_interrupted
+
+                stopped = as_run_interrupted(exc)
+                if os.path.exists(result) and os.path.exists(result + ".npz"):
+                    stopped.partial_results = _load_results(result + ".npz")
+                if stopped is not exc:
+                    raise stopped from None
             raise
         finally:
             proc.stdout.close()
@@ -1468,8 +1523,19 @@ def _tuning_lines(resolved: ResolvedScenario) -> list[str]:
     return lines
 
 
+def _partial_labels(path: Path) -> set:
+    """Variant labels present in a partial.csv (empty when unreadable)."""
+    import csv
+
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            return {row[0] for row in csv.reader(fh) if row}
+    except OSError:
+        return set()
+
+
 def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path, resumed=(),
-             interrupted: str | None = None, partial_csv: Path | None = None) -> str:
+             interrupted: str | None = None, partial_csv: Path | None = None, interrupted_by: str = "SIGINT") -> str:
     from robopid.markdown import md_code, md_line
     from robopid.metrics import format_metrics_markdown
 
@@ -1493,15 +1559,20 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
         lines += [f"Resumed (`--resume`): {len(resumed)} variant(s) kept from the previous run, not re-run: "
                   + ", ".join(md_code(lab) for lab in resumed), ""]
     if interrupted is not None:
-        lines += [f"**INTERRUPTED** (SIGINT) during variant {md_code(interrupted)}: results.csv holds the completed "
-                  "variants only; run again with `--resume` to finish.", ""]
+        missing = [v.label for v in sc.variants if v.label not in completed and v.label not in failures]
+        lines += [f"**INTERRUPTED** ({interrupted_by}) during variant {md_code(interrupted)}: results.csv holds the "
+                  f"completed variants only"
+                  + (f"; the rows of {md_code(interrupted)} recorded before the signal are in `partial.csv`"
+                     if partial_csv is not None and interrupted in _partial_labels(partial_csv) else "")
+                  + ". Missing: " + ", ".join(md_code(lab) for lab in missing)
+                  + "; run again with `--resume` to finish.", ""]
     for v in sc.variants:
         if v.label in resumed:
             status = "completed (previous run, resumed)"
         elif v.label in completed:
             status = "completed"
         elif v.label == interrupted:
-            status = "**INTERRUPTED** (SIGINT; its partial rows are not in results.csv)"
+            status = f"**INTERRUPTED** ({interrupted_by}; its partial rows are not in results.csv)"
         elif interrupted is not None and v.label not in failures:
             status = "not run (interrupted)"
         else:
@@ -1531,7 +1602,7 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
     if run_failures:
         lines += ["", "## Failures", ""] + [f"- {md_code(k)}: {md_line(v)}" for k, v in run_failures.items()]
     if partial_csv is not None:
-        lines += ["", f"Rows recorded before the failure of the failed variant(s) are in `{partial_csv.name}` "
+        lines += ["", f"Rows recorded before a failure or the interruption are in `{partial_csv.name}` "
                   "(not in results.csv)."]
     return "\n".join(lines) + "\n"
 
@@ -1573,30 +1644,86 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
     ScenarioError
         Before anything runs, for any problem of the scenario or its FMUs.
     """
-    import hashlib
-
-    from robopid.cosim.recorders import read_results_csv, write_results_csv
-    from robopid.metrics import MetricsError, metrics_table
+    from robopid.files import FolderInUse, folder_lock
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     resolved = resolve_scenario(scenario, require_binaries=True)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        lock = folder_lock(out_dir).__enter__()
+    except FolderInUse as exc:
+        raise ScenarioError([Problem(str(scenario.path), "", str(exc))]) from None
+    try:
+        return _run_scenario_in(scenario, resolved, out_dir, progress, resume, isolate)
+    finally:
+        lock.__exit__(None, None, None)
+
+
+#: The run's stamp in its output folder: the scenario's digest, and the row count and SHA-256 of
+#: each completed variant's block of results.csv (checked by --resume).
+STAMP_NAME = ".robopid-run.json"
+
+
+def _variant_digest(label: str, results) -> dict:
+    import hashlib
+
+    from robopid.cosim.recorders import _format_block
+
+    return {"rows": len(results), "sha256": hashlib.sha256(_format_block(str(label), results).encode()).hexdigest()}
+
+
+def _resume_from(out_dir: Path, results_path: Path, stamp_path: Path, digest: str, scenario) -> dict:
+    """The variants of results.csv that --resume may keep: the stamp names this scenario and
+    each block still has its recorded row count and checksum. Anything else is run again, with
+    a message; a corrupted file is never a traceback."""
+    import json
+
+    from robopid.cosim.recorders import read_results_csv
+
+    if not results_path.is_file():
+        return {}
+    try:
+        stamp = json.loads(stamp_path.read_text(encoding="utf-8")) if stamp_path.is_file() else {}
+    except (OSError, ValueError):
+        stamp = {}
+    if not isinstance(stamp, dict) or stamp.get("scenario_sha256") != digest:
+        raise ScenarioError([Problem(str(scenario.path), "", f"cannot resume in {out_dir}: its results.csv "
+                                     "comes from another version of this scenario (or none); run without "
+                                     "--resume")])
+    try:
+        done = read_results_csv(results_path)
+    except (OSError, ValueError, IndexError, StopIteration, UnicodeDecodeError) as exc:
+        print(f"robopid run: {results_path} cannot be read ({type(exc).__name__}: {exc}); running every variant "
+              "again", file=sys.stderr, flush=True)
+        return {}
+    recorded = stamp.get("variants", {})
+    kept = {}
+    for label, results in done.items():
+        if recorded.get(label) == _variant_digest(label, results):
+            kept[label] = results
+        else:
+            print(f"robopid run: variant {label!r} in {results_path} does not match the rows and checksum recorded "
+                  "when it completed (changed or corrupted): running it again", file=sys.stderr, flush=True)
+    return kept
+
+
+def _run_scenario_in(scenario, resolved, out_dir: Path, progress: bool, resume: bool, isolate: bool) -> RunReport:
+    """run_scenario's work, with the output folder's lock held."""
+    import hashlib
+    import json
+
+    from robopid.cosim.recorders import write_results_csv
+    from robopid.metrics import MetricsError, metrics_table
+
     results_path = out_dir / "results.csv"
-    stamp_path = out_dir / ".scenario.sha256"
+    stamp_path = out_dir / STAMP_NAME
     try:
         digest = hashlib.sha256(scenario.path.read_bytes()).hexdigest()
     except OSError:
         digest = ""
-    done: dict = {}
-    if resume and results_path.is_file():
-        old = stamp_path.read_text().strip() if stamp_path.is_file() else ""
-        if old != digest:
-            raise ScenarioError([Problem(str(scenario.path), "", f"cannot resume in {out_dir}: its results.csv "
-                                         "comes from another version of this scenario (or none); run without "
-                                         "--resume")])
-        done = read_results_csv(results_path)
+    done = _resume_from(out_dir, results_path, stamp_path, digest, scenario) if resume else {}
     # the stamp names the scenario that results.csv comes from: written right after results.csv
     # (a run whose variants all fail leaves an older results.csv and its own stamp alone)
     labels = [v.label for v in scenario.variants]
@@ -1608,6 +1735,7 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
               file=sys.stderr, flush=True)
     partials: dict = {}
     interrupted: str | None = None
+    interrupted_by = "SIGINT"
 
     bar = None
     if progress:
@@ -1638,11 +1766,20 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
                 else:
                     from robopid.cosim.master import simulate
 
+                    from robopid import interrupts
+
                     system, experiment = system_from_job(job)
-                    runs[label] = simulate(system, experiment, record=job["record"],
-                                           record_every=job["record_every"], progress=callback)
-            except KeyboardInterrupt:  # Ctrl-C: keep what is complete, drop this variant's partial rows
+                    # the FMUs run in this process: a signal is noted and raised between two steps,
+                    # never inside an FMU call (it would come back as fmi2Fatal)
+                    with interrupts.interruptible(deferred=True):
+                        runs[label] = simulate(system, experiment, record=job["record"],
+                                               record_every=job["record_every"], progress=callback)
+            except KeyboardInterrupt as exc:  # SIGINT/SIGTERM: keep what is complete; its rows -> partial.csv
                 interrupted = label
+                interrupted_by = getattr(exc, "signal_name", "SIGINT")
+                partial = getattr(exc, "partial_results", None)
+                if partial is not None and len(partial):
+                    partials[label] = partial
                 break
             except Exception as exc:  # a failing variant must not lose the others
                 time_s = getattr(exc, "time_s", None)
@@ -1661,13 +1798,17 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
             ordered = [(lab, runs[lab]) for lab in labels if lab in runs]
             if ordered and label in runs:
                 write_results_csv(results_path, ordered)
-                _write_text_atomic(stamp_path, digest + "\n")
+                _write_text_atomic(stamp_path, json.dumps(
+                    {"scenario_sha256": digest, "variants": {lab: _variant_digest(lab, r) for lab, r in ordered}},
+                    indent=1) + "\n")
     finally:
         if bar is not None:
             bar.close()
     if interrupted is not None:
-        print(f"robopid run: interrupted (SIGINT) during variant {interrupted!r}; results.csv holds the "
-              f"{len(runs)} completed variant(s); continue with --resume", file=sys.stderr, flush=True)
+        print(f"robopid run: interrupted ({interrupted_by}) during variant {interrupted!r}; results.csv holds "
+              f"the {len(runs)} completed variant(s)" + (f", partial.csv the rows of {interrupted!r} so far"
+                                                        if interrupted in partials else "")
+              + "; continue with --resume", file=sys.stderr, flush=True)
     partial_path = out_dir / "partial.csv"
     if partials:
         names = next(iter(partials.values())).names
@@ -1711,7 +1852,8 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
             failures["metrics: figures"] = str(exc)
     summary = out_dir / "summary.md"
     _write_text_atomic(summary, _summary(resolved, rows, failures, [lab for lab, _ in ordered], figures, out_dir,
-                                         resumed, interrupted, partial_path if partials else None))
+                                         resumed, interrupted, partial_path if partials else None,
+                                         interrupted_by))
     return RunReport(
         out_dir=out_dir,
         results_csv=results_path if ordered else None,
@@ -1723,6 +1865,7 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
         resumed=resumed,
         interrupted=interrupted,
         partial_csv=partial_path if partials else None,
+        interrupted_by=interrupted_by,
     )
 
 
@@ -1777,6 +1920,7 @@ def apply_archive_options(args) -> None:
 
 def run_from_args(args) -> int:
     """Implementation of ``robopid run`` for parsed arguments (see `configure_run_parser`)."""
+    from robopid import interrupts
     from robopid.metrics import format_metrics_markdown
 
     from robopid.untrusted import safe_path_component
@@ -1790,13 +1934,17 @@ def run_from_args(args) -> int:
         scenario = load_scenario(args.scenario)
         # the name comes from the file: one safe folder name under results/, never a path
         out = Path(args.out) if args.out else Path("results") / safe_path_component(scenario.name, "scenario")
-        report = run_scenario(scenario, out, progress=args.progress, resume=args.resume)
+        # SIGINT and SIGTERM end the run the same way: raised here at once (the FMUs run in the
+        # variant processes, which stop between two steps and hand over their rows)
+        with interrupts.interruptible():
+            report = run_scenario(scenario, out, progress=args.progress, resume=args.resume)
     except ScenarioError as exc:
         print(f"robopid run: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:  # outside a variant (loading, metrics): whatever was written stays
-        print("robopid run: interrupted (SIGINT)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:  # outside a variant (loading, metrics): whatever was written stays
+        stopped = interrupts.as_run_interrupted(exc)
+        print(f"robopid run: interrupted ({stopped.signal_name})", file=sys.stderr)
+        return stopped.exit_code
     except OSError as exc:  # output directory not writable, disk full: the previous files stay intact
         print(f"robopid run: cannot write the results: {exc}", file=sys.stderr)
         return 1

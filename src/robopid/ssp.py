@@ -768,7 +768,7 @@ def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: b
         The ``results.csv`` written (column ``variant`` = the bound variant's label).
     """
     from robopid.cosim import simulate, write_results_csv
-
+    from robopid.cosim.errors import CosimError
     from robopid.untrusted import safe_path_component
 
     ssp = read_ssp(path, allow_external_sources=allow_external_sources)
@@ -787,13 +787,43 @@ def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: b
             bar.n = done
             bar.refresh()
 
+    from robopid import interrupts
+    from robopid.files import FolderInUse, folder_lock
+
+    partial = out / "partial.csv"
     try:
-        results = simulate(ssp.system, ssp.experiment, record=ssp.record, record_every=ssp.record_every,
-                           progress=cb)
+        lock = folder_lock(out).__enter__()
+    except FolderInUse as exc:
+        raise SspError(str(exc)) from None
+    try:
+        # the FMUs run in this process: SIGINT/SIGTERM are noted and raised between two steps
+        with interrupts.interruptible(deferred=True):
+            results = simulate(ssp.system, ssp.experiment, record=ssp.record, record_every=ssp.record_every,
+                               progress=cb)
+    except KeyboardInterrupt as exc:  # the rows so far -> partial.csv, then the interrupt goes on
+        stopped = interrupts.as_run_interrupted(exc)
+        rows = stopped.partial_results
+        if rows is not None and len(rows):
+            write_results_csv(partial, {ssp.variant: rows})
+            stopped.partial_csv = partial
+        if stopped is exc:
+            raise
+        raise stopped from None
+    except CosimError as exc:  # an FMU failed: its rows so far -> partial.csv
+        if exc.partial_results is not None and len(exc.partial_results):
+            write_results_csv(partial, {ssp.variant: exc.partial_results})
+        raise
     finally:
         if bar is not None:
             bar.close()
-    return write_results_csv(out / "results.csv", {ssp.variant: results})
+        if sys.exc_info()[0] is not None:
+            lock.__exit__(None, None, None)
+    try:
+        if partial.exists():
+            partial.unlink()  # stale, from an earlier run into this folder
+        return write_results_csv(out / "results.csv", {ssp.variant: results})
+    finally:
+        lock.__exit__(None, None, None)
 
 
 # ----------------------------------------------------------------------------- fmpy container

@@ -23,6 +23,7 @@ from robopid.cosim.errors import CosimError, ExperimentError, FmuFileError, Syst
 from robopid.cosim.fmu import FmiCallFailed, FmuDescription, FmuInstance, load_fmu
 from robopid.cosim.recorders import Recorder, Results
 from robopid.cosim.stimuli import Signal
+from robopid import interrupts
 
 _GET_FUNCTION = {"Real": "get_real", "Integer": "get_integer", "Enumeration": "get_integer", "Boolean": "get_boolean"}
 
@@ -480,6 +481,12 @@ def simulate(
         if exc.partial_results is None:
             exc.partial_results = recorder.results()
         raise
+    except KeyboardInterrupt as exc:  # SIGINT/SIGTERM: the rows so far go with it, the FMUs are freed
+        stopped = interrupts.as_run_interrupted(exc)
+        stopped.partial_results = recorder.results()
+        if stopped is exc:
+            raise
+        raise stopped from None
     except FmiCallFailed as exc:
         instance = next((i for i in instances if i.name == current), None)
         logs = list(instance.log_messages) if instance is not None else []
@@ -492,15 +499,20 @@ def simulate(
 
 def _step_callback(observers, progress, n_steps):
     callbacks = [obs.step_complete for obs in observers if hasattr(obs, "step_complete")]
-    if progress is None and not callbacks:
+    deferred = interrupts.deferred_active()  # SIGINT/SIGTERM noted, raised here between steps
+    if progress is None and not callbacks and not deferred:
         return None
     stride = max(1, n_steps // 100)
+    check_stride = max(1, min(stride, 50))
+    check = interrupts.check
 
     def step_complete(step_index: int, time_s: float) -> None:
         for callback in callbacks:
             callback(step_index, time_s)
         if progress is not None and step_index % stride == 0 and step_index != n_steps:
             progress(step_index, n_steps)
+        if deferred and step_index % check_stride == 0:
+            check()
 
     return step_complete
 

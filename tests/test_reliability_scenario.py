@@ -9,6 +9,7 @@ can fail at a chosen time (``fail_at_s``), crash its process (``mass_factor < 0`
 
 from __future__ import annotations
 
+import json
 import re
 import os
 import signal
@@ -338,12 +339,30 @@ def _wait_for(predicate, proc, timeout_s=120.0):
     return False
 
 
-def test_sigint_keeps_completed_variants_and_resume_skips_them(toy, tmp_path):
+def _children_of_run(tmp):
+    """Processes still running a variant job of this test (their job file is under ``tmp``)."""
+    import psutil
+
+    found = []
+    for process in psutil.process_iter(["cmdline"]):
+        try:
+            if any(str(tmp) in part for part in (process.info["cmdline"] or [])):
+                found.append(process.pid)
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            pass
+    return found
+
+
+@pytest.mark.parametrize("signal_number, code, name", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
+def test_a_signal_keeps_completed_variants_the_partial_one_and_nothing_else_and_resume_skips_them(
+        toy, tmp_path, signal_number, code, name):
     specs = [("a", {"plant.mass_factor": [1.0]}), ("b", {"plant.mass_factor": [2.0]}),
              ("slow", {"plant.slow": 1.0}), ("d", {"plant.mass_factor": [3.0]})]
     path = write(tmp_path, toy, specs)
     out = tmp_path / "out"
-    env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05")  # 200 steps x 50 ms: the slow variant takes 10 s
+    scratch = tmp_path / "tmp"  # the run's temporary folders go here: checked empty afterwards
+    scratch.mkdir()
+    env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05", TMPDIR=str(scratch))  # the slow variant takes 10 s
     proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(path), "--out", str(out),
                              "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
@@ -351,17 +370,22 @@ def test_sigint_keeps_completed_variants_and_resume_skips_them(toy, tmp_path):
                        proc)
         assert ok, proc.communicate()
         time.sleep(1.0)  # well inside the slow variant
-        proc.send_signal(signal.SIGINT)
+        assert _children_of_run(scratch), "the variant process should be running now"
+        proc.send_signal(signal_number)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == EXIT_INTERRUPTED == 130, stderr
-    assert "interrupted (SIGINT) during variant 'slow'" in stderr and "Traceback" not in stderr
+    assert proc.returncode == code, stderr
+    assert f"interrupted ({name}) during variant 'slow'" in stderr and "Traceback" not in stderr
     assert variants_in(out / "results.csv") == ["a", "b"]  # the interrupted variant's rows are excluded
-    assert not list(out.glob(".*.tmp"))
+    assert variants_in(out / "partial.csv") == ["slow"]  # ... and kept apart
+    assert 10 < len(rows_of(out / "partial.csv", "slow")) < 200
+    assert not list(out.glob(".*.tmp")) and not (out / ".robopid.lock").exists()
+    assert list(scratch.iterdir()) == [] and _children_of_run(scratch) == []  # no folder, no process left
     summary = (out / "summary.md").read_text()
-    assert "**INTERRUPTED** (SIGINT) during variant `slow`" in summary
+    assert f"**INTERRUPTED** ({name}) during variant `slow`" in summary
+    assert "recorded before the signal are in `partial.csv`" in summary and "Missing: `slow`, `d`" in summary
     assert "- `d`: no overrides" not in summary and "`d`: plant.mass_factor[1] = 3.0 — not run (interrupted)" in summary
     kept = {lab: rows_of(out / "results.csv", lab) for lab in ("a", "b")}
 
@@ -598,3 +622,104 @@ def test_labels_with_pipes_and_newlines_keep_summary_tables_whole_and_files_get_
     assert any(line.startswith("| a\\|b |") for line in table) and any("| two\\nlines |" in line for line in table)
     for name in ("summary.md", "results.csv"):
         assert (out / name).stat().st_mode & 0o777 == default_file_mode(), name
+
+
+@pytest.mark.parametrize("signal_number, code, name", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
+def test_a_signal_during_an_ssp_run_keeps_the_rows_and_is_no_fmu_failure(toy, tmp_path, signal_number, code, name):
+    path = write(tmp_path, toy, [("slow", {"plant.slow": 1.0})])
+    archive = tmp_path / "slow.ssp"
+    exported = subprocess.run([sys.executable, "-m", "robopid.cli", "export-ssp", str(path), str(archive)],
+                              capture_output=True, text=True)
+    assert exported.returncode == 0, exported.stderr
+    out, scratch = tmp_path / "out", tmp_path / "tmp"
+    scratch.mkdir()
+    env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05", TMPDIR=str(scratch))
+    proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(archive), "--out", str(out),
+                             "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        time.sleep(4.0)  # loading, then about 40 of the 200 slow steps
+        proc.send_signal(signal_number)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == code, stderr
+    assert f"interrupted ({name}); the rows recorded so far are in {out / 'partial.csv'}" in stderr
+    assert "Traceback" not in stderr and "fmi2" not in stderr and "Fatal" not in stderr
+    assert variants_in(out / "partial.csv") == ["slow"] and not (out / "results.csv").exists()
+    assert not list(out.glob(".*.tmp")) and not (out / ".robopid.lock").exists()
+    assert list(scratch.iterdir()) == []  # the archive's and the FMUs' extraction folders are gone
+
+
+def test_a_real_sigint_in_an_in_process_run_is_an_interruption_not_an_fmu_failure(toy, tmp_path):
+    specs = [("a", {"plant.mass_factor": [1.0]}), ("slow", {"plant.slow": 1.0}), ("d", {"plant.mass_factor": [3.0]})]
+    path = write(tmp_path, toy, specs)
+    out = tmp_path / "out"
+    code = ("import json, sys; from robopid.scenario import run_scenario; "
+            "r = run_scenario(sys.argv[1], sys.argv[2], progress=False, isolate=False); "
+            "print('REPORT=' + json.dumps({'interrupted': r.interrupted, 'by': r.interrupted_by, 'code': r.exit_code, "
+            "'failures': dict(r.failures), 'completed': list(r.completed)}))")
+    env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(path), str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        ok = _wait_for(lambda: (out / "results.csv").is_file() and variants_in(out / "results.csv") == ["a"], proc)
+        assert ok, proc.communicate()
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    report = json.loads(next(line for line in stdout.splitlines() if line.startswith("REPORT="))[len("REPORT="):])
+    assert report == {"interrupted": "slow", "by": "SIGINT", "code": 130, "failures": {}, "completed": ["a"]}, stderr
+    assert variants_in(out / "partial.csv") == ["slow"]
+
+
+def test_resume_checks_each_variant_and_never_tracebacks_on_a_corrupted_file(toy, tmp_path):
+    specs = [("a", {"plant.mass_factor": [1.0]}), ("b", {"plant.mass_factor": [2.0]})]
+    path = write(tmp_path, toy, specs, stop=0.5)
+    out = tmp_path / "out"
+    assert robopid_run(path, "--out", out).returncode == 0
+    results = out / "results.csv"
+    good = results.read_text()
+    # one value of 'a' changed: 'a' runs again, 'b' is kept
+    lines = good.splitlines()
+    k = next(i for i, line in enumerate(lines) if line.startswith("a,") and i > 3)
+    fields = lines[k].split(",")
+    fields[-1] = repr(float(fields[-1]) + 1.0)
+    lines[k] = ",".join(fields)
+    results.write_text("\n".join(lines) + "\n")
+    again = robopid_run(path, "--out", out, "--resume")
+    assert again.returncode == 0, again.stderr
+    assert "variant 'a' in" in again.stderr and "does not match the rows and checksum" in again.stderr
+    assert "variant 'b' already completed" in again.stderr
+    assert results.read_text() == good  # 'a' recomputed exactly
+    # a truncated, garbled file: every variant again, no traceback
+    results.write_text(good[: len(good) // 2] + "\n\x00garbage,not,numbers\n")
+    again = robopid_run(path, "--out", out, "--resume")
+    assert again.returncode == 0 and "Traceback" not in again.stderr, again.stderr
+    assert "cannot be read" in again.stderr or "does not match" in again.stderr
+    assert results.read_text() == good
+
+
+def test_an_output_folder_in_use_is_refused_and_a_killed_run_leaves_no_stuck_lock(toy, tmp_path):
+    path = write(tmp_path, toy, [("a", {"plant.mass_factor": [1.0]})], stop=0.2)
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from robopid.files import folder_lock; "
+                               "lock = folder_lock(sys.argv[1]).__enter__(); print('locked', flush=True); time.sleep(60)",
+                               str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        busy = robopid_run(path, "--out", out)
+        assert busy.returncode == 2
+        assert f"is in use by another robopid run (process {holder.pid})" in busy.stderr
+        holder.kill()  # a crash: nothing releases the lock but the kernel
+        holder.wait()
+    finally:
+        if holder.poll() is None:
+            holder.kill()
+    after = robopid_run(path, "--out", out)
+    assert after.returncode == 0, after.stderr
+    assert not (out / ".robopid.lock").exists()

@@ -649,6 +649,9 @@ def test_a_signal_during_an_ssp_run_keeps_the_rows_and_is_no_fmu_failure(toy, tm
     assert variants_in(out / "partial.csv") == ["slow"] and not (out / "results.csv").exists()
     assert not list(out.glob(".*.tmp")) and not (out / ".robopid.lock").exists()
     assert list(scratch.iterdir()) == []  # the archive's and the FMUs' extraction folders are gone
+    summary = (out / "summary.md").read_text()
+    assert f"`slow`: **INTERRUPTED** ({name})" in summary and "are in `partial.csv`" in summary
+    assert "missing: t >" in summary
 
 
 def test_a_real_sigint_in_an_in_process_run_is_an_interruption_not_an_fmu_failure(toy, tmp_path):

@@ -806,12 +806,14 @@ def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: b
         if rows is not None and len(rows):
             write_results_csv(partial, {ssp.variant: rows})
             stopped.partial_csv = partial
+        _write_ssp_summary(out, path, ssp, f"**INTERRUPTED** ({stopped.signal_name})", rows)
         if stopped is exc:
             raise
         raise stopped from None
     except CosimError as exc:  # an FMU failed: its rows so far -> partial.csv
         if exc.partial_results is not None and len(exc.partial_results):
             write_results_csv(partial, {ssp.variant: exc.partial_results})
+        _write_ssp_summary(out, path, ssp, f"**FAILED**: {exc}", exc.partial_results)
         raise
     finally:
         if bar is not None:
@@ -821,9 +823,29 @@ def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: b
     try:
         if partial.exists():
             partial.unlink()  # stale, from an earlier run into this folder
-        return write_results_csv(out / "results.csv", {ssp.variant: results})
+        written = write_results_csv(out / "results.csv", {ssp.variant: results})
+        _write_ssp_summary(out, path, ssp, "completed", results)
+        return written
     finally:
         lock.__exit__(None, None, None)
+
+
+def _write_ssp_summary(out: Path, path, ssp, status: str, rows) -> None:
+    """``summary.md`` of an SSP run: the archive, the experiment, how the run ended, what is kept."""
+    from robopid.markdown import md_code, md_line
+    from robopid.scenario import _write_text_atomic
+
+    ex = ssp.experiment
+    lines = [f"# {md_line(ssp.name)}", "", f"SSP archive: {md_code(path)}", "",
+             f"Experiment: t = {ex.start_s:g} … {ex.stop_s:g} s, step h = {ex.step_size_s:g} s, {ex.scheme.value}, "
+             f"recorded every {ssp.record_every} step(s).", "", "## Variant", "",
+             f"- {md_code(ssp.variant)}: {md_line(status)}"]
+    if status != "completed":
+        last = float(rows.time[-1]) if rows is not None and len(rows) else None
+        lines += ["", ("Rows recorded before that are in `partial.csv` (t = "
+                       f"{float(rows.time[0]):g} … {last:g} s); missing: t > {last:g} s. `results.csv` is not written."
+                       if last is not None else "Nothing was recorded; `results.csv` is not written.")]
+    _write_text_atomic(out / "summary.md", "\n".join(lines) + "\n")
 
 
 # ----------------------------------------------------------------------------- fmpy container

@@ -9,9 +9,9 @@ Then the cost of the status shim (the FMUs' Linux binary in front of pythonfmu's
 built with and without it, measured alternately, three times each (median ratio).
 Then the paper loop (the exported paper_fig6 archive: plant, controller, stimuli) per macro step
 in libcosim (the Open Simulation Platform's C++ engine, through libcosimpy), in our master and in
-fmpy's ``simulate_ssp``, measured in the same run: each engine runs the archive for 1 s and for
-6 s of simulated time in fresh processes, and the difference over the 5,000 extra steps is the
-per-step cost (one-time costs cancel); median of 5 alternating rounds, with ratios.
+fmpy's ``simulate_ssp``, measured in the same run: each engine's stepping loop alone (5,000 steps
+after initialization) in a fresh process; median of 5 alternating rounds, and the median of the
+per-round ratios.
 Last, the one-time cost of instantiation in a plain C host with an empty environment
 (tests/c_host/fmi2_host.c): the first fmi2Instantiate in a process (it starts Python) and later
 ones (free, then instantiate again), median of 3 processes.
@@ -120,35 +120,54 @@ def measure(path, steps, repeats=5):
 
 ENGINE_RUN = r"""
 import json, sys, time
-archive, engine, stop = sys.argv[1], sys.argv[2], float(sys.argv[3])
+archive, engine, steps = sys.argv[1], sys.argv[2], int(sys.argv[3])
+h = 1e-3
 if engine == "libcosim":
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     log_output_level(CosimLogLevel.ERROR)
-    t0 = time.perf_counter()
     execution = CosimExecution.from_ssp_file(archive)
-    assert execution.simulate_until(int(round(stop * 1e9)))
+    assert execution.step(1)                      # initialization and the first step, not timed
+    t0 = time.perf_counter()
+    assert execution.step(steps)
+    elapsed = time.perf_counter() - t0
 elif engine == "robopid":
     from robopid.cosim import simulate
     from robopid.cosim.algorithm import CouplingScheme
     from robopid.cosim.master import Experiment
     from robopid.ssp import read_ssp
-    t0 = time.perf_counter()
     ssp = read_ssp(archive, scheme=CouplingScheme.JACOBI)
     e = ssp.experiment
-    simulate(ssp.system, Experiment(e.start_s, stop, e.step_size_s, e.scheme), record=ssp.record)
+    marks = {}
+    class Clock:
+        def simulation_initialized(self, start_s, n):
+            marks["t0"] = time.perf_counter()
+        def simulation_complete(self, results):
+            marks["t1"] = time.perf_counter()
+    simulate(ssp.system, Experiment(e.start_s, e.start_s + steps * h, h, e.scheme), record=ssp.record,
+             observers=[Clock()])
+    elapsed = marks["t1"] - marks["t0"]
 else:
-    from fmpy.ssp.simulation import simulate_ssp
+    import fmpy.ssp.simulation as fs
     from fmpy.ssp.ssd import read_ssv
     from robopid.ssp import PARAMETER_SET_FILE
-    t0 = time.perf_counter()
-    simulate_ssp(archive, stop_time=stop, step_size=1e-3, parameter_set=read_ssv(archive, resource=PARAMETER_SET_FILE))
-print("RESULT=" + json.dumps(time.perf_counter() - t0))
+    marks, step, free = {}, fs.do_step, fs.free_fmu
+    def timed_step(*args):
+        marks.setdefault("t0", time.perf_counter())
+        return step(*args)
+    def timed_free(*args):
+        marks.setdefault("t1", time.perf_counter())
+        return free(*args)
+    fs.do_step, fs.free_fmu = timed_step, timed_free
+    fs.simulate_ssp(archive, stop_time=steps * h, step_size=h,
+                    parameter_set=read_ssv(archive, resource=PARAMETER_SET_FILE))
+    elapsed = marks["t1"] - marks["t0"]
+print("RESULT=" + json.dumps(elapsed / steps))
 """
 
 
-def _engine_seconds(archive, engine, stop_s):
-    proc = subprocess.run([sys.executable, "-c", ENGINE_RUN, str(archive), engine, repr(stop_s)],
+def _engine_step_s(archive, engine, steps):
+    proc = subprocess.run([sys.executable, "-c", ENGINE_RUN, str(archive), engine, str(steps)],
                           capture_output=True, text=True, timeout=1800, cwd=ROOT)
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")]
     if not line:
@@ -156,8 +175,11 @@ def _engine_seconds(archive, engine, stop_s):
     return json.loads(line[-1][len("RESULT="):])
 
 
-def engine_table(fmu_dir, tmp):
-    """Per-step cost of the paper loop in libcosim, our master and fmpy: {engine: [s per step]}."""
+def engine_table(fmu_dir, tmp, steps=5000, rounds=5):
+    """Per-step cost of the paper loop in libcosim, our master and fmpy: {engine: [s per step]}.
+
+    Each engine's stepping loop alone is timed (initialization excluded), in a fresh process.
+    """
     from robopid.ssp import export_ssp
 
     text = (ROOT / "scenarios" / "paper_fig6.toml").read_text()
@@ -173,10 +195,9 @@ def engine_table(fmu_dir, tmp):
     except ImportError:
         print("(libcosimpy not installed: no libcosim column; pip install libcosimpy)")
     per_step = {e: [] for e in engines}
-    for _ in range(5):
+    for _ in range(rounds):
         for engine in engines:
-            short, long = _engine_seconds(archive, engine, 1.0), _engine_seconds(archive, engine, 6.0)
-            per_step[engine].append((long - short) / 5000)
+            per_step[engine].append(_engine_step_s(archive, engine, steps))
     return per_step
 
 
@@ -264,7 +285,7 @@ def main(argv=None):
     import statistics
 
     print("paper loop (paper_fig6 archive: plant + controller + stimuli, Jacobi, h = 1 ms), cost per macro "
-          "step: (T(6 s) - T(1 s)) / 5000, median of 5 alternating rounds")
+          "step: 5000 steps after initialization, median of 5 alternating rounds")
     print(f"{'engine':<28} {'µs/step':>8} {'/ robopid':>10} {'per-round ratios':>32} {'rounds µs':>36}")
     names = {"libcosim": "libcosim (libcosimpy)", "robopid": "robopid master (fmpy calls)",
              "fmpy": "fmpy simulate_ssp"}

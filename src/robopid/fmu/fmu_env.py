@@ -69,8 +69,11 @@ class PreparedFmu:
 
 
 def _fmu_requirements(fmu: Path) -> list:
+    from ..untrusted import check_archive
+
     try:
         with zipfile.ZipFile(fmu) as archive:
+            check_archive(fmu, archive, FmuEnvError, what="FMU")  # it is read whole when rewritten
             names = set(archive.namelist())
             if "modelDescription.xml" not in names:
                 raise FmuEnvError(f"{fmu}: not an FMU (no modelDescription.xml)")
@@ -210,8 +213,11 @@ def prepare_fmu_python(fmu, python, target: str = "fmu", output=None, install: b
 def _prepare_archive(ssp: Path, python, target: str, output, install: bool, say) -> PreparedFmu:
     """Every FMU inside an SSP archive (``resources/*.fmu``): records rewritten in place."""
     with tempfile.TemporaryDirectory(prefix="robopid-fmu-env-") as tmp:
+        from ..untrusted import check_archive
+
         try:
             with zipfile.ZipFile(ssp) as archive:
+                check_archive(ssp, archive, FmuEnvError, what="SSP archive")
                 infos = archive.infolist()
                 members = {info.filename: archive.read(info.filename) for info in infos}
         except zipfile.BadZipFile:

@@ -339,6 +339,22 @@ def _wait_for(predicate, proc, timeout_s=120.0):
     return False
 
 
+def _interrupt(proc, signal_number, wait_s, ready=None, before=None):
+    """Wait for ``ready()`` (if given) and ``wait_s`` s, call ``before()``, send ``signal_number``
+    to ``proc``; returns (stdout, stderr). ``proc`` is never left running."""
+    try:
+        if ready is not None:
+            assert _wait_for(ready, proc), proc.communicate()
+        time.sleep(wait_s)
+        if before is not None:
+            before()
+        proc.send_signal(signal_number)
+        return proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
 def _children_of_run(tmp):
     """Processes still running a variant job of this test (their job file is under ``tmp``)."""
     import psutil
@@ -365,17 +381,12 @@ def test_a_signal_keeps_completed_variants_the_partial_one_and_nothing_else_and_
     env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05", TMPDIR=str(scratch))  # the slow variant takes 10 s
     proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(path), "--out", str(out),
                              "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        ok = _wait_for(lambda: (out / "results.csv").is_file() and variants_in(out / "results.csv") == ["a", "b"],
-                       proc)
-        assert ok, proc.communicate()
-        time.sleep(1.0)  # well inside the slow variant
+    def child_running():
         assert _children_of_run(scratch), "the variant process should be running now"
-        proc.send_signal(signal_number)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+
+    stdout, stderr = _interrupt(proc, signal_number, wait_s=1.0, before=child_running,  # inside the slow variant
+                                ready=lambda: (out / "results.csv").is_file()
+                                and variants_in(out / "results.csv") == ["a", "b"])
     assert proc.returncode == code, stderr
     assert f"interrupted ({name}) during variant 'slow'" in stderr and "Traceback" not in stderr
     assert variants_in(out / "results.csv") == ["a", "b"]  # the interrupted variant's rows are excluded
@@ -636,13 +647,7 @@ def test_a_signal_during_an_ssp_run_keeps_the_rows_and_is_no_fmu_failure(toy, tm
     env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05", TMPDIR=str(scratch))
     proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(archive), "--out", str(out),
                              "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        time.sleep(4.0)  # loading, then about 40 of the 200 slow steps
-        proc.send_signal(signal_number)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    stdout, stderr = _interrupt(proc, signal_number, wait_s=4.0)  # loading, then about 40 of the 200 slow steps
     assert proc.returncode == code, stderr
     assert f"interrupted ({name}); the rows recorded so far are in {out / 'partial.csv'}" in stderr
     assert "Traceback" not in stderr and "fmi2" not in stderr and "Fatal" not in stderr
@@ -665,15 +670,8 @@ def test_a_real_sigint_in_an_in_process_run_is_an_interruption_not_an_fmu_failur
     env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05")
     proc = subprocess.Popen([sys.executable, "-c", code, str(path), str(out)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        ok = _wait_for(lambda: (out / "results.csv").is_file() and variants_in(out / "results.csv") == ["a"], proc)
-        assert ok, proc.communicate()
-        time.sleep(1.0)
-        proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    stdout, stderr = _interrupt(proc, signal.SIGINT, wait_s=1.0,
+                                ready=lambda: (out / "results.csv").is_file() and variants_in(out / "results.csv") == ["a"])
     report = json.loads(next(line for line in stdout.splitlines() if line.startswith("REPORT="))[len("REPORT="):])
     assert report == {"interrupted": "slow", "by": "SIGINT", "code": 130, "failures": {}, "completed": ["a"]}, stderr
     assert variants_in(out / "partial.csv") == ["slow"]

@@ -1724,6 +1724,7 @@ def _run_scenario_in(scenario, resolved, out_dir: Path, progress: bool, resume: 
     except OSError:
         digest = ""
     done = _resume_from(out_dir, results_path, stamp_path, digest, scenario) if resume else {}
+    digests: dict = {}
     # the stamp names the scenario that results.csv comes from: written right after results.csv
     # (a run whose variants all fail leaves an older results.csv and its own stamp alone)
     labels = [v.label for v in scenario.variants]
@@ -1798,8 +1799,11 @@ def _run_scenario_in(scenario, resolved, out_dir: Path, progress: bool, resume: 
             ordered = [(lab, runs[lab]) for lab in labels if lab in runs]
             if ordered and label in runs:
                 write_results_csv(results_path, ordered)
+                for lab, r in ordered:  # each variant's checksum once, when it completed (or was kept)
+                    if lab not in digests:
+                        digests[lab] = _variant_digest(lab, r)
                 _write_text_atomic(stamp_path, json.dumps(
-                    {"scenario_sha256": digest, "variants": {lab: _variant_digest(lab, r) for lab, r in ordered}},
+                    {"scenario_sha256": digest, "variants": {lab: digests[lab] for lab, _ in ordered}},
                     indent=1) + "\n")
     finally:
         if bar is not None:

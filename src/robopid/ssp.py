@@ -796,31 +796,29 @@ def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: b
     except FolderInUse as exc:
         raise SspError(str(exc)) from None
     try:
-        # the FMUs run in this process: SIGINT/SIGTERM are noted and raised between two steps
-        with interrupts.interruptible(deferred=True):
-            results = simulate(ssp.system, ssp.experiment, record=ssp.record, record_every=ssp.record_every,
-                               progress=cb)
-    except KeyboardInterrupt as exc:  # the rows so far -> partial.csv, then the interrupt goes on
-        stopped = interrupts.as_run_interrupted(exc)
-        rows = stopped.partial_results
-        if rows is not None and len(rows):
-            write_results_csv(partial, {ssp.variant: rows})
-            stopped.partial_csv = partial
-        _write_ssp_summary(out, path, ssp, f"**INTERRUPTED** ({stopped.signal_name})", rows)
-        if stopped is exc:
+        try:
+            # the FMUs run in this process: SIGINT/SIGTERM are noted and raised between two steps
+            with interrupts.interruptible(deferred=True):
+                results = simulate(ssp.system, ssp.experiment, record=ssp.record, record_every=ssp.record_every,
+                                   progress=cb)
+        except KeyboardInterrupt as exc:  # the rows so far -> partial.csv, then the interrupt goes on
+            stopped = interrupts.as_run_interrupted(exc)
+            rows = stopped.partial_results
+            if rows is not None and len(rows):
+                write_results_csv(partial, {ssp.variant: rows})
+                stopped.partial_csv = partial
+            _write_ssp_summary(out, path, ssp, f"**INTERRUPTED** ({stopped.signal_name})", rows)
+            if stopped is exc:
+                raise
+            raise stopped from None
+        except CosimError as exc:  # an FMU failed: its rows so far -> partial.csv
+            if exc.partial_results is not None and len(exc.partial_results):
+                write_results_csv(partial, {ssp.variant: exc.partial_results})
+            _write_ssp_summary(out, path, ssp, f"**FAILED**: {exc}", exc.partial_results)
             raise
-        raise stopped from None
-    except CosimError as exc:  # an FMU failed: its rows so far -> partial.csv
-        if exc.partial_results is not None and len(exc.partial_results):
-            write_results_csv(partial, {ssp.variant: exc.partial_results})
-        _write_ssp_summary(out, path, ssp, f"**FAILED**: {exc}", exc.partial_results)
-        raise
-    finally:
-        if bar is not None:
-            bar.close()
-        if sys.exc_info()[0] is not None:
-            lock.__exit__(None, None, None)
-    try:
+        finally:
+            if bar is not None:
+                bar.close()
         if partial.exists():
             partial.unlink()  # stale, from an earlier run into this folder
         written = write_results_csv(out / "results.csv", {ssp.variant: results})

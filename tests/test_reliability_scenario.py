@@ -299,8 +299,11 @@ def test_failing_variants_do_not_lose_the_others(toy, tmp_path):
                                  ("crash", {"plant.mass_factor": [-1.0]}),
                                  ("c", {"plant.mass_factor": [2.0]})])
     out = tmp_path / "out"
-    proc = robopid_run(path, "--out", out)
+    scratch = tmp_path / "tmp"  # every temporary folder of the run, also of the crashed child, goes here
+    scratch.mkdir()
+    proc = robopid_run(path, "--out", out, env=dict(os.environ, TMPDIR=str(scratch)))
     assert proc.returncode == 1, proc.stderr
+    assert list(scratch.iterdir()) == []  # the crashed child's FMU extractions included
     assert "variant 'midrun' failed: CosimError at t = 0.5 s" in proc.stderr
     assert "injected fault at t = 0.5" in proc.stderr  # the FMU's own log message, passed on
     assert "variant 'crash' failed: ProcessDied" in proc.stderr and "exited with code 3" in proc.stderr

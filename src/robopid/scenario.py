@@ -1438,6 +1438,9 @@ def _simulate_isolated(job: Mapping, progress):
     env["PYTHONPATH"] = package_root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     with tempfile.TemporaryDirectory(prefix="robopid-variant-") as tmp:
         job_file, result = os.path.join(tmp, "job.json"), os.path.join(tmp, "result.json")
+        # the child's own temporary folders (FMU extractions) go inside this one, so they are
+        # removed with it even when an FMU crashes the child before its exit handlers run
+        env["TMPDIR"] = tmp
         with open(job_file, "w", encoding="utf-8") as fh:
             json.dump(job, fh)
         # SIGINT ignored before anything is imported: Ctrl-C in a terminal reaches this child too

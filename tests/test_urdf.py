@@ -576,9 +576,9 @@ def test_no_moving_joint(tmp_path):
 @pytest.mark.parametrize(
     "body, fragments",
     [
-        (inertial(diag=(-0.01, 0.02, 0.025)), ("link 'l2'", "not positive definite")),
+        (inertial(diag=(-0.01, 0.02, 0.025)), ("link 'l2'", "negative principal moment")),
         (inertial(diag=(0.01, 0.01, 0.05)), ("link 'l2'", "triangle inequality")),
-        (inertial(diag=(0.01, 0.02, 0.025), off=(0.03, 0, 0)), ("link 'l2'", "not positive definite")),
+        (inertial(diag=(0.01, 0.02, 0.025), off=(0.03, 0, 0)), ("link 'l2'", "negative principal moment")),
         (inertial(mass=-1.0), ("link 'l2'", "mass")),
         (inertial(mass=0.0), ("link 'l2'", "massless body has a non-zero inertia")),
         ('<inertial><mass value="1"/></inertial>', ("link 'l2'", "no <inertia>")),

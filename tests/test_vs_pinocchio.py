@@ -243,3 +243,55 @@ def test_non_unit_axis_is_normalized(tmp_path):
     a = load_chain_model(URDF_DIR / "gripper_arm.urdf", tip="ee_link")
     b = load_chain_model(tmp_path / "scaled.urdf", tip="ee_link")
     np.testing.assert_allclose(b.axis, a.axis, atol=1e-15)
+
+
+# --------------------------------------------------------------------------- degenerate but physical bodies
+# A thin rod (moments I, I, 0), a point mass (zero tensor, mass > 0) and a flat plate (I1 + I2 = I3)
+# are physical: they load and agree with Pinocchio from the same URDF (issue: real robot files).
+_DEGENERATE = {
+    "thin rod along z": '<inertia ixx="1.2e-4" ixy="0" ixz="0" iyy="1.2e-4" iyz="0" izz="0"/>',
+    "point mass": '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>',
+    "flat plate in xy": '<inertia ixx="2e-3" ixy="0" ixz="0" iyy="3e-3" iyz="0" izz="5e-3"/>',
+}
+
+
+def _three_links(path, middle_inertia):
+    """base -> j1 (z) -> l1 -> j2 (y) -> l2 [the body under test, mass 0.3 kg] -> j3 (y) -> l3."""
+    regular = '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.008"/>'
+    def inertial(xyz, mass, tensor):
+        return f'<inertial><origin xyz="{xyz}" rpy="0.1 -0.2 0.3"/><mass value="{mass}"/>{tensor}</inertial>'
+    def joint(name, parent, child, xyz, axis):
+        return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+                f'<origin xyz="{xyz}" rpy="0 0 0"/><axis xyz="{axis}"/>'
+                f'<limit lower="-3" upper="3" effort="10" velocity="3"/></joint>')
+    path.write_text(
+        '<?xml version="1.0"?><robot name="degenerate"><link name="base"/>'
+        + joint("j1", "base", "l1", "0 0 0.1", "0 0 1") + f'<link name="l1">{inertial("0 0 0.05", 1.0, regular)}</link>'
+        + joint("j2", "l1", "l2", "0 0 0.2", "0 1 0") + f'<link name="l2">{inertial("0.1 0 0", 0.3, middle_inertia)}</link>'
+        + joint("j3", "l2", "l3", "0.25 0 0", "0 1 0") + f'<link name="l3">{inertial("0.1 0 0", 0.5, regular)}</link>'
+        + '</robot>')
+    return path
+
+
+@pytest.mark.parametrize("body", list(_DEGENERATE))
+def test_thin_rods_point_masses_and_flat_plates_load_and_match_pinocchio(tmp_path, body):
+    path = _three_links(tmp_path / "arm.urdf", _DEGENERATE[body])
+    robot = load_robot(path)
+    reference = PinocchioReference(path, robot.joint_names)
+    compare(robot, reference, np.random.default_rng(12), states=4, what=body)
+
+
+def test_a_chain_whose_joint_moves_no_inertia_is_refused_naming_the_joint(tmp_path):
+    """Physical bodies, singular chain: a single point mass on the axis of the first joint."""
+    path = tmp_path / "spinning_point.urdf"
+    path.write_text(
+        '<?xml version="1.0"?><robot name="spin"><link name="base"/>'
+        '<joint name="spin" type="revolute"><parent link="base"/><child link="dot"/><origin xyz="0 0 0.1"/>'
+        '<axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+        '<link name="dot"><inertial><origin xyz="0 0 0.05"/><mass value="0.2"/>'
+        '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link></robot>')
+    from robopid.errors import RobotDescriptionError
+
+    with pytest.raises(RobotDescriptionError, match=r"spinning_point\.urdf: the inertia matrix A\(q\) is singular .*"
+                                                    r"joint 'spin' moves no inertia"):
+        load_robot(path)

@@ -38,9 +38,12 @@ INERTIA_RTOL = 1e-9
 def check_inertia(where: str, mass: float, inertia: np.ndarray) -> None:
     """Raise RobotDescriptionError naming ``where`` unless (mass, inertia about COM) is physical.
 
-    A massless body must have a zero inertia tensor; a body with mass needs a symmetric,
-    positive definite tensor whose principal moments satisfy the triangle inequality
-    (I1 + I2 ≥ I3 for every permutation).
+    Physical consistency, not strict definiteness: a massless body must have a zero tensor; a
+    body with mass needs a symmetric, positive *semi*-definite tensor whose principal moments
+    satisfy the triangle inequality (I1 + I2 ≥ I3 for every permutation), both with the relative
+    tolerance INERTIA_RTOL. That admits point masses (a zero tensor), thin rods (one zero moment)
+    and flat plates (I1 + I2 = I3). Whether the *chain* has an invertible A(q) is checked
+    separately (robopid.robots.load_robot).
     """
     inertia = np.asarray(inertia, dtype=float)
     if not np.isfinite(mass) or mass < 0:
@@ -55,16 +58,17 @@ def check_inertia(where: str, mass: float, inertia: np.ndarray) -> None:
             raise RobotDescriptionError(f"{where}: massless body has a non-zero inertia tensor")
         return
     moments = np.linalg.eigvalsh(inertia)
-    if moments[0] <= INERTIA_RTOL * scale:
+    if moments[0] < -INERTIA_RTOL * scale:
         raise RobotDescriptionError(
-            f"{where}: inertia tensor is not positive definite "
-            f"(principal moments {', '.join(f'{m:.6g}' for m in moments)} kg·m²)"
+            f"{where}: inertia tensor has a negative principal moment "
+            f"(principal moments {', '.join(f'{m:.6g}' for m in moments)} kg·m²; a physical body has "
+            f"moments >= 0)"
         )
-    i1, i2, i3 = moments
-    if i1 + i2 < i3 * (1.0 - 1e-6):
+    i1, i2, i3 = np.maximum(moments, 0.0)
+    if i1 + i2 < i3 * (1.0 - 1e-6) - INERTIA_RTOL * scale:
         raise RobotDescriptionError(
             f"{where}: inertia tensor violates the triangle inequality "
-            f"(I1 + I2 = {i1 + i2:.6g} < I3 = {i3:.6g} kg·m²)"
+            f"(I1 + I2 = {i1 + i2:.6g} < I3 = {i3:.6g} kg·m²; every physical body has I1 + I2 >= I3)"
         )
 
 

@@ -86,4 +86,31 @@ def load_robot(name_or_path, tip: str | None = None, gravity=None):
 
     path = _resolve(name_or_path)
     model = load_chain_model(path, tip=tip, gravity=DEFAULT_GRAVITY if gravity is None else gravity)
-    return Robot(model)
+    robot = Robot(model)
+    check_inertia_matrix(robot, str(path))
+    return robot
+
+
+def check_inertia_matrix(robot, where: str) -> None:
+    """Refuse a chain whose A(q) is not positive definite at q = 0 and at three seeded
+    configurations within the joint limits, naming the joint that moves no inertia (the one
+    with the largest share of the null direction)."""
+    import numpy as np
+
+    from ..errors import RobotDescriptionError
+
+    model = robot.model
+    rng = np.random.default_rng(20261217)
+    lower = np.where(np.isfinite(model.lower), model.lower, -np.pi)
+    upper = np.where(np.isfinite(model.upper), model.upper, np.pi)
+    for q in [np.zeros(model.n)] + [rng.uniform(lower, upper) for _ in range(3)]:
+        inertia = robot.inertia(q)
+        values, vectors = np.linalg.eigh(0.5 * (inertia + inertia.T))
+        scale = max(float(np.max(np.abs(np.diag(inertia)))), 1e-300)
+        if not values[0] > 1e-12 * scale:
+            joint = model.joint_names[int(np.argmax(np.abs(vectors[:, 0])))]
+            raise RobotDescriptionError(
+                f"{where}: the inertia matrix A(q) is singular at q = {np.round(q, 4).tolist()} (smallest "
+                f"eigenvalue {values[0]:.3g}): joint {joint!r} moves no inertia there (a thin rod turning "
+                f"about its own axis, or point masses on the axis); give the links it moves an inertia "
+                f"about that axis")

@@ -15,6 +15,30 @@ import pythonfmu.builder  # noqa: E402,F401
 
 FMUS_SRC = Path(__file__).parent / "fmus_src"
 
+_SESSION_TMP = []
+
+
+def pytest_configure(config):
+    """One temporary folder for everything the session and its child processes put in the temp
+    folder (fmpy's FMU extractions, crashed children's leftovers), removed when the session ends:
+    a test run leaves nothing in /tmp but pytest's own tmp_path folders."""
+    import os
+    import tempfile
+
+    folder = tempfile.mkdtemp(prefix="robopid-tests-")
+    _SESSION_TMP.append(folder)
+    os.environ["TMPDIR"] = folder  # inherited by every child process
+    tempfile.tempdir = folder
+
+
+def pytest_unconfigure(config):
+    import shutil
+    import tempfile
+
+    for folder in _SESSION_TMP:
+        shutil.rmtree(folder, ignore_errors=True)
+    tempfile.tempdir = None
+
 
 @pytest.fixture(scope="session")
 def test_fmu_dir(tmp_path_factory) -> Path:

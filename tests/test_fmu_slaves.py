@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -263,3 +264,25 @@ def test_plant_friction_enters_the_acceleration(resources, robot):
     friction = np.array([-0.3 * 0.7, -0.2 * math.tanh(-0.05 / 1e-3), 0.0])
     expected = robot.forward_dynamics(np.zeros(3), qd, friction)
     assert np.allclose(_get(slave, _names("qdd", 3)), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_build_cli_speaks_in_options(tmp_path):
+    """Issue #12: build_fmus.py messages name its options (--tip), --name is optional."""
+    here = Path(__file__).resolve().parent
+    proc = _build_cli("--robot", str(here / "urdf" / "gripper_arm.urdf"), "--out", str(tmp_path))
+    assert proc.returncode == 1 and "choose the chain with --tip LINK" in proc.stderr
+    assert "'left_finger', 'right_finger'" in proc.stderr
+    proc = _build_cli("--tip", "tool0")
+    assert proc.returncode == 2 and "--tip needs --robot" in proc.stderr
+    proc = _build_cli("--xacro-arg", "a:=b")
+    assert proc.returncode == 2 and "--xacro-arg needs --robot" in proc.stderr
+    assert not list(tmp_path.glob("*.fmu"))
+
+
+def test_default_fmu_names_derive_from_the_file():
+    from robopid.robots import default_fmu_name
+
+    assert default_fmu_name("ur5.urdf") == "Ur5"
+    assert default_fmu_name("/x/my-arm_v2.urdf.xacro") == "MyArmV2"
+    assert default_fmu_name("neuroarm3") == "NeuroArm3"
+    assert default_fmu_name("3dof.urdf") == "Robot3dof"

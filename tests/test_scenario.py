@@ -665,3 +665,21 @@ def test_docs_describe_every_key():
         assert row is not None, kind
         for f in (*required, *optional):
             assert f"`{f}`" in row, f"stimulus field {kind}.{f} undocumented"
+
+
+def test_missing_fmu_hint_gives_the_command_that_builds_it(tmp_path):
+    """Issue #12: the hint names the build command of that FMU: the built-ins' plain command, a
+    robot FMU's --robot/--name (and --engines for an engine plant), with its --out folder."""
+    from robopid.fmu.builder import build_command
+
+    assert build_command("fmus/NeuroArm3Plant.fmu") == "python build_fmus.py"
+    assert build_command("fmus/NeuroArm3PinocchioPlant.fmu") == "python build_fmus.py"
+    assert build_command(tmp_path / "NeuroArm6Controller.fmu") == f"python build_fmus.py --out {tmp_path}"
+    assert build_command("fmus/ScaraPlant.fmu") == "python build_fmus.py --robot YOUR_ROBOT.urdf --name Scara"
+    assert build_command("out/Ur5MujocoPlant.fmu") == (
+        "python build_fmus.py --robot YOUR_ROBOT.urdf --name Ur5 --engines mujoco --out out")
+    text = BASE.format(plant_extra="", extra="").replace("NeuroArm3Plant.fmu", "ScaraPlant.fmu")
+    s = parse_scenario(text, tmp_path / "x.toml")
+    with pytest.raises(ScenarioError, match=r"ScaraPlant\.fmu \(build it with `python build_fmus.py --robot "
+                                            r"YOUR_ROBOT\.urdf --name Scara --out "):
+        resolve_scenario(s)

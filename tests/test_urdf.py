@@ -297,23 +297,71 @@ def test_gravity_argument(tmp_path):
         load_chain_model(two_link(tmp_path), gravity=(0, 9.81))
 
 
-def test_several_fixed_leaves_tip_is_last_moving_link(tmp_path):
+def _leaves_robot(tmp_path, *leaves):
+    """base -j1-> l1, with fixed leaves (name, x offset m) hanging from l1."""
+    elements = [link("base"), joint("j1", "revolute", "base", "l1"), link("l1", inertial())]
+    for k, (name, x) in enumerate(leaves):
+        elements += [joint(f"f{k}", "fixed", "l1", name, xyz=f"{x} 0 0"), link(name)]
+    return write(tmp_path, *elements)
+
+
+def test_several_fixed_leaves_take_the_standard_tool_frame(tmp_path):
+    """Issue #12 item 4: with several fixed leaves below the last moving joint the standard tool
+    frame is the tip (not silently the last moving link), and the choice is recorded."""
+    path = _leaves_robot(tmp_path, ("camera", 0.1), ("tool0", 0.2))
+    model = load_chain_model(path)
+    assert model.tool_name == "tool0"
+    assert "standard tool frame" in model.tip_choice and "'camera'" in model.tip_choice
+    np.testing.assert_allclose(model.joint_to_next, [[0.2, 0, 0]])
+    model = load_chain_model(path, tip="camera")
+    assert (model.tool_name, model.tip_choice) == ("camera", "given as the tip")
+    np.testing.assert_allclose(model.joint_to_next, [[0.1, 0, 0]])
+
+
+@pytest.mark.parametrize("leaves, expected", [
+    ((("ee_link", 0.1), ("tcp", 0.2)), "tcp"),              # tcp ranks above ee_link
+    ((("left_camera", 0.1), ("left_tool0", 0.2)), "left_tool0"),  # a prefixed name
+    ((("a_tool0", 0.1), ("b_tool0", 0.2), ("ee_link", 0.3)), "ee_link"),  # two tool0: not a unique choice
+])
+def test_standard_tool_frame_ranking(tmp_path, leaves, expected):
+    assert load_chain_model(_leaves_robot(tmp_path, *leaves)).tool_name == expected
+
+
+def test_ur5_style_flange_tool0_and_ee_link_take_tool0(tmp_path):
+    """The ROS-Industrial UR layout: wrist_3_link → ee_link and wrist_3_link → flange → tool0,
+    and a fixed 'base' under base_link. The tip is tool0 (it used to be wrist_3_link)."""
     path = write(
         tmp_path,
-        link("base"),
-        joint("j1", "revolute", "base", "l1"),
-        link("l1", inertial()),
-        joint("f1", "fixed", "l1", "camera", xyz="0.1 0 0"),
-        link("camera"),
-        joint("f2", "fixed", "l1", "tool0", xyz="0.2 0 0"),
-        link("tool0"),
+        link("base_link"), joint("base_link-base", "fixed", "base_link", "base"), link("base"),
+        joint("shoulder_pan_joint", "revolute", "base_link", "wrist_3_link", xyz="0 0 0.089"),
+        link("wrist_3_link", inertial()),
+        joint("ee_fixed_joint", "fixed", "wrist_3_link", "ee_link", xyz="0 0.0823 0", rpy="0 0 1.5708"),
+        link("ee_link"),
+        joint("wrist_3-flange", "fixed", "wrist_3_link", "flange", xyz="0 0.0823 0"), link("flange"),
+        joint("flange-tool0", "fixed", "flange", "tool0", xyz="0 0 0.01"), link("tool0"),
     )
     model = load_chain_model(path)
-    assert model.tool_name == "l1"
-    np.testing.assert_array_equal(model.joint_to_next, [[0, 0, 0]])
-    model = load_chain_model(path, tip="tool0")
     assert model.tool_name == "tool0"
-    np.testing.assert_allclose(model.joint_to_next, [[0.2, 0, 0]])
+    np.testing.assert_allclose(model.joint_to_next, [[0, 0.0823, 0.01]])
+
+
+def test_no_standard_tool_frame_keeps_the_last_moving_link_and_warns(tmp_path):
+    from robopid.robots import TipChoiceWarning, load_robot
+
+    path = _leaves_robot(tmp_path, ("camera", 0.1), ("marker", 0.2))
+    assert load_chain_model(path).tool_name == "l1"
+    with pytest.warns(TipChoiceWarning, match=r"'l1'.*'camera', 'marker'.*--tip LINK"):
+        load_robot(path)
+
+
+def test_load_robot_logs_the_chain(tmp_path, caplog):
+    import logging
+
+    from robopid.robots import load_robot
+
+    with caplog.at_level(logging.INFO, logger="robopid.robots"):
+        load_robot(_leaves_robot(tmp_path, ("camera", 0.1), ("tool0", 0.2)))
+    assert "chain base → tool0 (1 joints: j1)" in caplog.text and "locked joints: none" in caplog.text
 
 
 def test_massless_intermediate_body_accepted(tmp_path):
@@ -434,15 +482,6 @@ def test_root_element_must_be_robot(tmp_path):
     path = tmp_path / "sdf.urdf"
     path.write_text('<sdf version="1.6"><model name="m"/></sdf>')
     expect_error(path, "<sdf>", "<robot>")
-
-
-def test_unexpanded_xacro(tmp_path):
-    path = tmp_path / "arm.urdf.xacro"
-    path.write_text(
-        '<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">'
-        '<xacro:property name="l" value="1"/><link name="a"/></robot>'
-    )
-    expect_error(path, "xacro", "property")
 
 
 def test_two_parents(tmp_path):
@@ -619,7 +658,9 @@ def test_errors_are_value_errors(tmp_path):
 
 
 def test_module_exports():
-    assert urdf_module.__all__ == ["load_chain_model"]
+    assert set(urdf_module.__all__) == {"load_chain_model", "read_chain", "LoadedChain", "BranchingChainError",
+                                        "description_text"}
+    assert all(hasattr(urdf_module, name) for name in urdf_module.__all__)
 
 
 # --------------------------------------------------------------------------- load_robot

@@ -94,14 +94,14 @@ def random_chain_urdf(path, n, rng, side_branches=True):
     """Random n-joint chain; returns (path, needs_tip, default_tool).
 
     Adds fixed intermediate links, fixed side branches and (if ``side_branches``) moving side
-    branches, which must be locked with tip="tool". The chain ends tool_fixed → "tool"; the
-    default tool (no tip) is "tool", or link<n> when link<n> also has a fixed side branch.
+    branches, which must be locked with tip="tool". The chain ends tool_fixed → "tool", which
+    is the default tool (no tip): the end of the fixed path, or, when link<n> also has a fixed
+    side branch, the standard tool frame among its fixed leaves.
     """
     parts = ['<link name="world"/>', '<joint name="world_fixed" type="fixed"><parent link="world"/>'
              f'<child link="base"/>{_origin(rng)}</joint>', f'<link name="base">{_random_inertial(rng)}</link>']
     parent = "base"
     moving_branch = False
-    last_side = False
     for i in range(1, n + 1):
         if rng.random() < 0.3:  # a fixed intermediate link (massive or a massless frame)
             middle = f"mid{i}"
@@ -112,8 +112,7 @@ def random_chain_urdf(path, n, rng, side_branches=True):
         kind = rng.choice(["revolute", "revolute", "continuous", "prismatic"])
         child = f"link{i}"
         parts += [_joint(f"joint{i}", kind, parent, child, rng), f'<link name="{child}">{_random_inertial(rng)}</link>']
-        last_side = rng.random() < 0.3
-        if last_side:  # a fixed side branch with mass
+        if rng.random() < 0.3:  # a fixed side branch with mass
             parts += [f'<joint name="side_fixed{i}" type="fixed"><parent link="{child}"/>'
                       f'<child link="side{i}"/>{_origin(rng)}</joint>', f'<link name="side{i}">{_random_inertial(rng)}</link>']
         if side_branches and rng.random() < 0.3:  # a moving side branch (locked by tip=)
@@ -125,7 +124,7 @@ def random_chain_urdf(path, n, rng, side_branches=True):
     parts += [f'<joint name="tool_fixed" type="fixed"><parent link="{parent}"/><child link="tool"/>'
               f"{_origin(rng)}</joint>", '<link name="tool"/>']
     path.write_text('<?xml version="1.0"?>\n<robot name="random_chain">\n' + "\n".join(parts) + "\n</robot>\n")
-    return path, moving_branch, f"link{n}" if last_side else "tool"
+    return path, moving_branch, "tool"
 
 
 @pytest.mark.parametrize("n", range(1, 8))

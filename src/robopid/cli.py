@@ -266,11 +266,63 @@ def _run_fmu_env(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- table and entry
 
 
+# ----------------------------------------------------------------------------- robot
+
+
+def _configure_robot(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        "What robopid makes of a robot file (URDF or xacro) before you build FMUs from it: the chain "
+        "chosen (tip, locked joints), joints with limits and effort, bodies with mass, centre of mass and "
+        "principal moments, total mass, A(q = 0) with its condition number, and the holding torques at q = 0."
+    )
+    parser.add_argument("file", metavar="FILE", help="URDF or xacro file, or a built-in robot name")
+    parser.add_argument("--tip", metavar="LINK", help="tip link of the chain (default: chosen as load_robot does)")
+    parser.add_argument("--json", action="store_true", help="print the same as JSON, for scripts")
+    parser.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE",
+                        help="value of a <xacro:arg> (repeatable)")
+    parser.add_argument("--package-dir", action="append", default=[], metavar="NAME=PATH",
+                        help="folder of the ROS package NAME, for $(find NAME) and package://NAME (repeatable)")
+
+
+def _run_robot(args: argparse.Namespace) -> int:
+    import warnings
+
+    from .errors import RobotDescriptionError
+    from .robots import TipChoiceWarning, resolve_robot_path
+    from .robots.summary import branching_summary, format_branching, format_summary, robot_summary
+    from .robots.urdf import BranchingChainError
+    from .robots.xacro_expand import parse_package_dir, parse_xacro_arg
+
+    try:
+        xacro_args = dict(parse_xacro_arg(text) for text in args.xacro_arg)
+        package_dirs = dict(parse_package_dir(text) for text in args.package_dir)
+        path = resolve_robot_path(args.file)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TipChoiceWarning)  # the summary says how the tip was chosen
+            summary = robot_summary(path, tip=args.tip, xacro_args=xacro_args, package_dirs=package_dirs)
+    except BranchingChainError as exc:
+        answer = branching_summary(args.file, exc)
+        if args.json:
+            print(json.dumps(answer, indent=1))
+        else:
+            print(format_branching(answer), file=sys.stderr)
+        return 2
+    except RobotDescriptionError as exc:
+        if args.json:
+            print(json.dumps({"file": args.file, "error": str(exc)}, indent=1))
+        print(f"robopid robot: error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=1) if args.json else format_summary(summary))
+    return 0
+
+
 COMMANDS: dict[str, Command] = {
     "tune": Command(help="λ-tuning: gains, Ms, Mn; pick λ from a spec", configure=_configure_tune, run=_run_tune),
     "run": Command(help="run a scenario file (TOML) or an SSP archive (.ssp)", configure=_configure_run, run=_run_run),
     "export-ssp": Command(help="write a scenario variant as an SSP 1.0 archive", configure=_configure_export_ssp,
                           run=_run_export_ssp),
+    "robot": Command(help="summarize a robot file (URDF or xacro): chain, joints, masses, A(0)",
+                     configure=_configure_robot, run=_run_robot),
     "fmu-env": Command(help="prepare FMUs for hosts without Python with another Python or machine",
                        configure=_configure_fmu_env, run=_run_fmu_env),
 }

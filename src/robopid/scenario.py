@@ -1138,7 +1138,7 @@ def resolve_scenario(scenario: Scenario, require_binaries: bool = False) -> Reso
     descriptions = {}
     for name, c in scenario.components.items():
         if not c.fmu.is_file():
-            ck.add(f"components.{name}.fmu", f"FMU file not found: {c.fmu} (build it with `python build_fmus.py`)")
+            ck.add(f"components.{name}.fmu", f"FMU file not found: {c.fmu} (build it with `{_build_command(c.fmu)}`)")
         else:
             descriptions[name] = _read_description(c, ck, require_binaries)
     for k, v in enumerate(scenario.variants, start=1):  # variant FMUs: checked when present, required to run
@@ -1146,7 +1146,7 @@ def resolve_scenario(scenario: Scenario, require_binaries: bool = False) -> Reso
             if not file.is_file():
                 if require_binaries:
                         ck.add(f"variants[{k}].fmu.{name}",
-                           f"FMU file not found: {file} (build it with `python build_fmus.py`)")
+                           f"FMU file not found: {file} (build it with `{_build_command(file)}`)")
             else:
                 _read_description(ComponentSpec(name, file), ck, require_binaries)
     if ck.problems:
@@ -1294,6 +1294,12 @@ def system_from_job(job: Mapping):
     scheme = CouplingScheme.JACOBI if ex["algorithm"] == "jacobi" else CouplingScheme.GAUSS_SEIDEL
     experiment = Experiment(float(ex["start"]), float(ex["stop"]), float(ex["step"]), scheme)
     return System(components, connections, stimuli), experiment
+
+
+def _build_command(fmu_path) -> str:
+    from .fmu.builder import build_command
+
+    return build_command(fmu_path)
 
 
 def build_system(resolved: ResolvedScenario, label: str):

@@ -91,6 +91,8 @@ class ChainModel:
         lower, upper: (n,) joint limits (−inf/inf when absent), rad or m.
         effort, velocity: (n,) effort (N·m or N) and velocity limits (inf when absent).
         locked_joints: names of joints off the chosen chain, locked at zero.
+        base_name: the root link the chain starts from.
+        tip_choice: how the loader chose ``tool_name`` (e.g. "given as the tip").
     """
 
     name: str
@@ -110,6 +112,8 @@ class ChainModel:
     effort: np.ndarray | None = None
     velocity: np.ndarray | None = None
     locked_joints: tuple = ()
+    base_name: str = ""
+    tip_choice: str = ""
 
     def __post_init__(self):
         n = len(self.joint_names)

@@ -235,7 +235,7 @@ def variable_table(kind: str, robot_dict: dict, engine=None) -> list:
 
 
 def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_path=None,
-              status_shim="auto") -> Path:
+              status_shim="auto", urdf_text=None) -> Path:
     """Build one FMU.
 
     Parameters:
@@ -247,6 +247,7 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
         engine: None (our Rodrigues plant) or "pinocchio" / "mujoco": a plant on that engine
             (:mod:`robopid.fmu.engine_plant`); needs ``urdf_path``, which the FMU carries.
         urdf_path: the URDF file ``model`` was loaded from (engine plants only).
+        urdf_text: the URDF document itself, instead of ``urdf_path`` (a xacro expansion).
         status_shim: "auto" (default), "on" or "off": put the status shim
             (:mod:`robopid.fmu.status_shim`) in front of pythonfmu's Linux binary, so that
             refused calls return ``fmi2Error``. "auto" skips it, with a warning, when no C
@@ -266,7 +267,7 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
         if kind != "plant" or engine not in ENGINE_PLANTS:
             raise FmuBuildError(f"{name}: engine {engine!r} for kind {kind!r}; expected kind 'plant' and an "
                                 f"engine of {', '.join(ENGINE_PLANTS)}")
-        if urdf_path is None or not Path(urdf_path).is_file():
+        if urdf_text is None and (urdf_path is None or not Path(urdf_path).is_file()):
             raise FmuBuildError(f"{name}: the {engine} plant needs the robot's URDF file, got urdf_path = "
                                 f"{urdf_path!r}")
     _check_finite_model(model, name)
@@ -294,7 +295,10 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
         (stage / ROBOT_FILE).write_text(chain_to_json(model), encoding="utf-8")
         (stage / "requirements.txt").write_text(requirements, encoding="utf-8")
         if engine is not None:
-            shutil.copyfile(urdf_path, stage / URDF_FILE)
+            if urdf_text is not None:
+                (stage / URDF_FILE).write_text(urdf_text, encoding="utf-8")
+            else:
+                shutil.copyfile(urdf_path, stage / URDF_FILE)
             extra_files.append(stage / URDF_FILE)
         _copy_package(stage)
         (stage / "robopid_code.txt").write_text(_code_key(stage / "robopid"), encoding="ascii")
@@ -330,7 +334,8 @@ def build_fmu(kind: str, model, name: str, dest_dir="fmus", engine=None, urdf_pa
                                     "Rodrigues-approach dynamics of the robot "
                                     if kind == "plant" else
                                     "computed-torque + lambda-PID controller of the robot ")
-                     + f"{model.name!r} ({model.n} joints), robopid {version}"),
+                     + f"{model.name!r} ({model.n} joints), robopid {version}; " + chain_text(model)),
+        annotations=chain_annotation(model),
         author="robopid developers", version=version, license="MIT",
         generation_tool=f"robopid {version} (pythonfmu {_pythonfmu_version()})",
         default_experiment=DEFAULT_EXPERIMENT)
@@ -415,12 +420,24 @@ def _pythonfmu_version() -> str:
     return __version__
 
 
-def load_model(robot, tip=None):
-    """The ChainModel of a built-in robot name or URDF path; errors name the file."""
+def chain_text(model) -> str:
+    """The chain an FMU models, for its description: base → tip and the locked joints."""
+    locked = ", ".join(model.locked_joints) if model.locked_joints else "none"
+    return f"chain {model.base_name or '?'} -> {model.tool_name}, locked joints: {locked}"
+
+
+def chain_annotation(model) -> dict:
+    """The ``robopid`` vendor annotation of an FMU: the chain the loader chose (attributes)."""
+    return {"base": model.base_name, "tip": model.tool_name, "tipChoice": model.tip_choice,
+            "joints": " ".join(model.joint_names), "lockedJoints": " ".join(model.locked_joints)}
+
+
+def load_model(robot, tip=None, xacro_args=None, package_dirs=None):
+    """The ChainModel of a built-in robot name, URDF or xacro path; errors name the file."""
     from ..robots import load_robot
 
     try:
-        return load_robot(robot, tip=tip).model
+        return load_robot(robot, tip=tip, xacro_args=xacro_args, package_dirs=package_dirs).model
     except RobotDescriptionError as exc:
         text = str(exc)
         if str(robot) not in text:
@@ -439,6 +456,33 @@ def urdf_path_of(robot) -> Path:
     return Path(robot)
 
 
+def build_command(fmu_path) -> str:
+    """The ``build_fmus.py`` command that builds the FMU file ``fmu_path`` (a missing-FMU hint).
+
+    ``fmus/NeuroArm3Plant.fmu`` → ``python build_fmus.py``; ``out/MyArmPlant.fmu`` →
+    ``python build_fmus.py --robot YOUR_ROBOT.urdf --name MyArm --out out`` (the robot file
+    cannot be known from the FMU's name: a placeholder).
+    """
+    path = Path(fmu_path)
+    stem = path.stem
+    out = "" if path.parent == Path("fmus") else f" --out {path.parent}"
+    for prefix in BUILTIN_PREFIX.values():
+        if stem in (f"{prefix}{kind.title()}" for kind in KINDS) or stem in (
+                f"{prefix}{infix}Plant" for infix, _ in ENGINE_PLANTS.values()):
+            return f"python build_fmus.py{out}"
+    name, engines = stem, ""
+    for infix, _ in ENGINE_PLANTS.values():
+        if stem.endswith(f"{infix}Plant"):
+            name, engines = stem[: -len(f"{infix}Plant")], f" --engines {infix.lower()}"
+            break
+    else:
+        for kind in KINDS:
+            if stem.endswith(kind.title()):
+                name = stem[: -len(kind.title())]
+                break
+    return f"python build_fmus.py --robot YOUR_ROBOT.urdf --name {name or 'MyArm'}{engines}{out}"
+
+
 def _check_engines(engines) -> tuple:
     engines = tuple(engines or ())
     for engine in engines:
@@ -447,32 +491,46 @@ def _check_engines(engines) -> tuple:
     return engines
 
 
-def build_robot_fmus(robot, name: str, tip=None, dest_dir="fmus", progress=None, engines=(),
-                     status_shim="auto") -> list:
+def build_robot_fmus(robot, name: str | None = None, tip=None, dest_dir="fmus", progress=None, engines=(),
+                     status_shim="auto", xacro_args=None, package_dirs=None) -> list:
     """Build ``<name>Plant.fmu`` and ``<name>Controller.fmu`` for a robot (and engine plants).
 
     Parameters:
-        robot: built-in robot name or path to a URDF file.
-        name: FMU name prefix (an identifier, e.g. "MyArm").
+        robot: built-in robot name or path to a URDF or xacro file.
+        name: FMU name prefix (an identifier, e.g. "MyArm"); default derived from the file
+            (:func:`robopid.robots.default_fmu_name`).
         tip: optional tip link of the chain (see :func:`robopid.load_robot`).
         dest_dir: output folder.
         progress: optional callable receiving one line per built FMU.
         engines: third-party engines to build plants on as well ("pinocchio", "mujoco"):
             ``<name>PinocchioPlant.fmu``, ``<name>MujocoPlant.fmu``, from the same URDF.
         status_shim: "auto", "on" or "off" (see :func:`build_fmu`).
+        xacro_args, package_dirs: for xacro files (see :func:`robopid.load_robot`).
 
     Returns:
         [plant path, controller path, engine plant paths...].
     """
+    from ..robots import chain_line, default_fmu_name
+    from ..robots.urdf import description_text
+
+    name = default_fmu_name(robot) if name is None else name
     _check_name(name)
     engines = _check_engines(engines)
-    model = load_model(robot, tip=tip)
+    model = load_model(robot, tip=tip, xacro_args=xacro_args, package_dirs=package_dirs)
+    if progress is not None:
+        progress(f"{robot}: {chain_line(model)}")
+    urdf_text = None
+    if engines:
+        try:
+            urdf_text = description_text(urdf_path_of(robot), xacro_args=xacro_args, package_dirs=package_dirs)
+        except RobotDescriptionError as exc:
+            raise FmuBuildError(f"cannot build FMUs from robot description {exc}") from exc
     paths = []
     jobs = [(kind, f"{name}{kind.title()}", None) for kind in KINDS]
     jobs += [("plant", f"{name}{ENGINE_PLANTS[e][0]}Plant", e) for e in engines]
     for kind, fmu_name, engine in jobs:
-        path = build_fmu(kind, model, fmu_name, dest_dir, engine=engine,
-                         urdf_path=urdf_path_of(robot) if engine else None, status_shim=status_shim)
+        path = build_fmu(kind, model, fmu_name, dest_dir, engine=engine, status_shim=status_shim,
+                         urdf_text=urdf_text if engine else None)
         paths.append(path)
         if progress is not None:
             what = f"{engine} plant" if engine else kind

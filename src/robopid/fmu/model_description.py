@@ -50,7 +50,7 @@ def _unit_definitions(used_units) -> ET.Element:
 
 def complete_model_description(root: ET.Element, variables, *, description: str, author: str,
                                version: str, license: str, generation_tool: str,
-                               default_experiment=(0.0, 20.0, 0.001)) -> ET.Element:
+                               default_experiment=(0.0, 20.0, 0.001), annotations=None) -> ET.Element:
     """Complete a pythonfmu modelDescription (``root``, modified in place) from ``variables``.
 
     Parameters:
@@ -59,6 +59,8 @@ def complete_model_description(root: ET.Element, variables, *, description: str,
             value-reference order (as the slave registered it).
         description, author, version, license, generation_tool: model metadata.
         default_experiment: (startTime, stopTime, stepSize), s.
+        annotations: optional attributes of ``<VendorAnnotations><Tool name="robopid"><Chain .../>``
+            (the robot chain the FMU models: base, tip, joints, locked joints).
 
     Returns:
         ``root``.
@@ -104,7 +106,7 @@ def complete_model_description(root: ET.Element, variables, *, description: str,
         elif "start" in typed.attrib:
             del typed.attrib["start"]
 
-    for tag in ("UnitDefinitions", "DefaultExperiment", "ModelStructure"):
+    for tag in ("UnitDefinitions", "DefaultExperiment", "ModelStructure") + (("VendorAnnotations",) if annotations else ()):
         old = root.find(tag)
         if old is not None:
             root.remove(old)
@@ -115,6 +117,11 @@ def complete_model_description(root: ET.Element, variables, *, description: str,
             "startTime": repr(float(start)), "stopTime": repr(float(stop)), "stepSize": repr(float(step))}),
         "ModelStructure": _model_structure(variables, index),
     }
+    if annotations:
+        vendor = ET.Element("VendorAnnotations")
+        tool = ET.SubElement(vendor, "Tool", {"name": "robopid"})
+        ET.SubElement(tool, "Chain", {key: str(value) for key, value in annotations.items()})
+        new["VendorAnnotations"] = vendor
     children = list(root) + list(new.values())
     for child in list(root):
         root.remove(child)

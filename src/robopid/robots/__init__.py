@@ -1,21 +1,26 @@
-"""Robot descriptions: the built-in URDF files and the URDF loader.
+"""Robot descriptions: the built-in URDF files, the URDF/xacro loader and the robot summary.
 
 >>> import robopid
 >>> robot = robopid.load_robot("neuroarm3")          # doctest: +SKIP
 >>> robot = robopid.load_robot("arm.urdf", tip="tool0")   # doctest: +SKIP
+>>> robot = robopid.load_robot("arm.urdf.xacro", xacro_args={"prefix": "l_"})   # doctest: +SKIP
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import warnings
 from pathlib import Path
 
 from ..errors import RobotDescriptionError
 from .urdf import load_chain_model
 
-__all__ = ["load_robot", "load_chain_model", "builtin_robots", "builtin_urdf_path"]
+__all__ = ["load_robot", "load_chain_model", "builtin_robots", "builtin_urdf_path", "chain_line",
+           "TipChoiceWarning", "default_fmu_name", "resolve_robot_path"]
 
 _HERE = Path(__file__).resolve().parent
+_LOG = logging.getLogger("robopid.robots")
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 
 
@@ -43,33 +48,60 @@ def builtin_urdf_path(name: str) -> Path:
     return _HERE / f"{key}.urdf"
 
 
-def _resolve(name_or_path) -> Path:
-    """A built-in name or an existing path → URDF path."""
+def default_fmu_name(name_or_path) -> str:
+    """FMU name prefix derived from a robot file: ``ur5.urdf`` → ``Ur5``, ``my-arm_v2.urdf.xacro``
+    → ``MyArmV2``, a built-in name → its built-in prefix (``NeuroArm3``)."""
+    import re
+
+    text = str(name_or_path)
+    stem = Path(text).name
+    for suffix in (".xacro", ".urdf", ".xml"):
+        if stem.lower().endswith(suffix):
+            stem = stem[: -len(suffix)]
+    parts = [p for p in re.split(r"[^0-9A-Za-z]+", stem) if p]
+    name = "".join(p[:1].upper() + p[1:] for p in parts) or "Robot"
+    if not name[0].isalpha():
+        name = "Robot" + name
+    return {"Neuroarm3": "NeuroArm3", "Neuroarm6": "NeuroArm6"}.get(name, name)
+
+
+def resolve_robot_path(name_or_path) -> Path:
+    """A built-in robot name or a path → the robot file's path (not checked to exist)."""
     if isinstance(name_or_path, os.PathLike):
         return Path(name_or_path)
     text = str(name_or_path)
     has_directory = os.sep in text or "/" in text
     if os.path.exists(text) or has_directory:
         return Path(text)
-    if text.lower().endswith((".urdf", ".xml")):
+    if text.lower().endswith((".urdf", ".xml", ".xacro")):
         key = text[: -len(".urdf")].lower() if text.lower().endswith(".urdf") else None
         # "neuroarm3.urdf" means the built-in unless such a file exists here.
         return builtin_urdf_path(key) if key in builtin_robots() else Path(text)
     return builtin_urdf_path(text)
 
 
-def load_robot(name_or_path, tip: str | None = None, gravity=None):
-    """Load a robot: a built-in name (``"neuroarm3"``, ``"neuroarm6"``) or a URDF path.
+def load_robot(name_or_path, tip: str | None = None, gravity=None, *, xacro_args=None, package_dirs=None):
+    """Load a robot: a built-in name (``"neuroarm3"``, ``"neuroarm6"``), a URDF or a xacro path.
+
+    The chain chosen (base → tip link, locked joints, why this tip) is logged on the
+    ``robopid.robots`` logger at INFO and kept in ``robot.model`` (``base_name``, ``tool_name``,
+    ``tip_choice``, ``locked_joints``); when the tip was a guess among several fixed links, a
+    :class:`TipChoiceWarning` says which was picked and how to choose another.
 
     Parameters
     ----------
     name_or_path : str or os.PathLike
-        Built-in robot name (see :func:`builtin_robots`) or path to a URDF file.
+        Built-in robot name (see :func:`builtin_robots`), or path to a URDF or xacro file.
     tip : str, optional
         Tip link of the chain; moving joints off the root → tip path are locked at zero
         (see :func:`robopid.robots.urdf.load_chain_model`).
     gravity : array_like, shape (3,), optional
         Gravitational acceleration in the URDF base frame, m/s²; default (0, 0, −9.81).
+    xacro_args : dict, optional
+        xacro files: values of ``<xacro:arg>`` (name → value), as ``name:=value`` on xacro's
+        command line.
+    package_dirs : dict, optional
+        xacro files: package name → folder, for ``$(find NAME)`` and ``package://NAME``.
 
     Returns
     -------
@@ -84,11 +116,26 @@ def load_robot(name_or_path, tip: str | None = None, gravity=None):
     """
     from ..dynamics.rodrigues import Robot
 
-    path = _resolve(name_or_path)
-    model = load_chain_model(path, tip=tip, gravity=DEFAULT_GRAVITY if gravity is None else gravity)
+    path = resolve_robot_path(name_or_path)
+    model = load_chain_model(path, tip=tip, gravity=DEFAULT_GRAVITY if gravity is None else gravity,
+                             xacro_args=xacro_args, package_dirs=package_dirs)
     robot = Robot(model)
     check_inertia_matrix(robot, str(path))
+    _LOG.info("%s: %s", path, chain_line(model))
+    if "choose another" in model.tip_choice:
+        warnings.warn(f"{path}: tip link {model.tool_name!r} is {model.tip_choice}", TipChoiceWarning, stacklevel=2)
     return robot
+
+
+class TipChoiceWarning(UserWarning):
+    """The chain's tip link was picked among several candidates without ``tip``."""
+
+
+def chain_line(model) -> str:
+    """One line saying which chain a ChainModel is: base → tip, joints, locked joints, why this tip."""
+    locked = ", ".join(model.locked_joints) if model.locked_joints else "none"
+    return (f"chain {model.base_name or '?'} → {model.tool_name} ({model.n} joints: {', '.join(model.joint_names)}); "
+            f"tip {model.tool_name!r}: {model.tip_choice or 'chosen by the caller'}; locked joints: {locked}")
 
 
 def check_inertia_matrix(robot, where: str) -> None:

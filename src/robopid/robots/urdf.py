@@ -1,12 +1,14 @@
-"""URDF → :class:`~robopid.dynamics.model.ChainModel` (the paper's Rodrigues convention).
+"""URDF (or xacro) → :class:`~robopid.dynamics.model.ChainModel` (the paper's Rodrigues convention).
 
-The file is parsed by the maintained parser ``yourdfpy`` (meshes are never read). The loader
-then
+A xacro file is first expanded (:mod:`robopid.robots.xacro_expand`). The URDF text is parsed by
+the maintained parser ``yourdfpy`` (meshes are never read). The loader then
 
 1. checks the link/joint graph (one root, one parent per link, no loops, known links);
-2. picks the chain: without ``tip`` the moving joints must form a single chain; with
-   ``tip="link"`` the chain is root → tip and every moving joint off it is locked at zero
-   (its subtree becomes a rigid part of the body it hangs from);
+2. picks the chain: without ``tip`` the moving joints must form a single chain, and the tip is
+   the end of the fixed links below it or, where several hang there, the standard tool frame
+   among them (:data:`STANDARD_TOOL_FRAMES`); with ``tip="link"`` the chain is root → tip and
+   every moving joint off it is locked at zero (its subtree becomes a rigid part of the body it
+   hangs from). ``ChainModel.tip_choice`` says how the tip was chosen;
 3. computes every link frame at q = 0 from the joint origins (xyz + rpy, URDF convention
    R = Rz(yaw)·Ry(pitch)·Rx(roll)) and expresses joint axes e_i, joint points O_i, the tool
    point O_{n+1}, the centres of mass C_i and the inertia tensors J_Ci in the base frame;
@@ -20,22 +22,32 @@ joint/link at fault.
 from __future__ import annotations
 
 import difflib
+import io
 import os
 import xml.etree.ElementTree as ElementTree
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..dynamics.model import PRISMATIC, REVOLUTE, ChainModel, check_inertia
 from ..errors import RobotDescriptionError
 
-__all__ = ["load_chain_model"]
+__all__ = ["load_chain_model", "read_chain", "LoadedChain", "BranchingChainError", "description_text"]
 
 MOVING_TYPES = ("revolute", "continuous", "prismatic")
 UNSUPPORTED_TYPES = ("floating", "planar")
 KNOWN_TYPES = MOVING_TYPES + UNSUPPORTED_TYPES + ("fixed",)
 INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 XACRO_NAMESPACE = "http://www.ros.org/wiki/xacro"
+
+
+class BranchingChainError(RobotDescriptionError):
+    """The moving joints branch and no tip was given; ``tips`` lists the possible tips."""
+
+    def __init__(self, message: str, tips=(), fork=None):
+        super().__init__(message)
+        self.tips = list(tips)
+        self.fork = fork
 
 
 @dataclass
@@ -51,13 +63,15 @@ class _Tree:
     root: str
 
 
-def load_chain_model(path, tip: str | None = None, gravity=(0.0, 0.0, -9.81)) -> ChainModel:
-    """Load a URDF file as an open kinematic chain in the paper's convention.
+def load_chain_model(path, tip: str | None = None, gravity=(0.0, 0.0, -9.81), *, xacro_args=None,
+                     package_dirs=None) -> ChainModel:
+    """Load a URDF (or xacro) file as an open kinematic chain in the paper's convention.
 
     Parameters
     ----------
     path : str or os.PathLike
-        URDF file (plain URDF; run xacro first).
+        URDF file, or a xacro file (``*.xacro``, or a file using xacro elements), expanded
+        with :func:`robopid.robots.xacro_expand.expand_xacro`.
     tip : str, optional
         Name of the chain's tip link. The chain runs from the root link to ``tip``; moving
         joints off that path are locked at q = 0 (their names end up in
@@ -69,6 +83,10 @@ def load_chain_model(path, tip: str | None = None, gravity=(0.0, 0.0, -9.81)) ->
         link of the last moving joint.
     gravity : array_like, shape (3,)
         Gravitational acceleration in the URDF base (root link) frame, m/s².
+    xacro_args : dict, optional
+        xacro files only: values of the file's ``<xacro:arg>`` (name → value).
+    package_dirs : dict, optional
+        xacro files only: package name → folder, for ``$(find NAME)`` and ``package://NAME``.
 
     Returns
     -------
@@ -85,40 +103,92 @@ def load_chain_model(path, tip: str | None = None, gravity=(0.0, 0.0, -9.81)) ->
         unknown ``tip``; unknown, ``floating``/``planar`` or ``mimic`` joints on the chain;
         a moving joint that moves no mass; a non-physical inertia.
     """
+    return read_chain(path, tip, gravity, xacro_args=xacro_args, package_dirs=package_dirs).model
+
+
+@dataclass(frozen=True)
+class LoadedChain:
+    """What :func:`read_chain` found: the model and the description facts around it."""
+
+    model: ChainModel
+    #: The URDF text the model was read from (a xacro file's expansion).
+    urdf_text: str
+    #: Links merged into each moving body i (tuple per body, the body's own link first).
+    body_links: tuple
+    #: Links of the fixed stand (the root's rigid group), not moved by any joint.
+    stand_links: tuple
+    #: Mass of the stand, kg.
+    stand_mass: float
+    #: Mass of every link of the file, kg.
+    total_mass: float
+
+
+def read_chain(path, tip: str | None = None, gravity=(0.0, 0.0, -9.81), *, xacro_args=None,
+               package_dirs=None) -> LoadedChain:
+    """:func:`load_chain_model` with the facts a robot summary shows (:class:`LoadedChain`)."""
     where = os.fspath(path)
     gravity = np.asarray(gravity, dtype=float)
     if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
         raise RobotDescriptionError(
             f"gravity: expected 3 finite values (m/s²), got {np.asarray(gravity).tolist()!r}"
         )
-    urdf = _parse(where)
+    text = description_text(path, xacro_args=xacro_args, package_dirs=package_dirs)
+    urdf = _parse(where, text)
     tree = _build_tree(where, urdf)
-    chain, tool = _select_chain(tree, tip)
+    chain, tool, choice = _select_chain(tree, tip)
     chain_names = {j.name for j in chain}
     locked = [j for j in tree.joints.values() if j.type != "fixed" and j.name not in chain_names]
     _check_chain_joints(tree, chain)
     _check_locked_joints(tree, locked, chain)
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is refused by name in _assemble
         poses, bodies = _poses_and_bodies(tree, chain, locked)
-        return _assemble(tree, chain, tool, locked, poses, bodies, gravity)
+        model = replace(_assemble(tree, chain, tool, locked, poses, bodies, gravity), tip_choice=choice)
+    groups = [[] for _ in range(len(chain) + 1)]
+    for name in tree.links:
+        groups[bodies[name]].append(name)
+    for i, joint in enumerate(chain):  # the body's own link first
+        groups[i + 1].sort(key=lambda name, own=joint.child: name != own)
+    masses = {name: _link_inertial(tree, name, poses[name])[0] for name in tree.links}
+    return LoadedChain(model=model, urdf_text=text, body_links=tuple(tuple(g) for g in groups[1:]),
+                       stand_links=tuple(groups[0]), stand_mass=float(sum(masses[n] for n in groups[0])),
+                       total_mass=float(sum(masses.values())))
 
 
 # --------------------------------------------------------------------------- parsing
 
 
-def _parse(where: str):
-    """Parse ``where`` with yourdfpy after strict XML checks; return the yourdfpy.URDF."""
+def description_text(path, xacro_args=None, package_dirs=None) -> str:
+    """The URDF text of ``path``: the file itself, or its xacro expansion.
+
+    Raises RobotDescriptionError for a missing file, or xacro options on a plain URDF.
+    """
+    from .xacro_expand import expand_xacro, is_xacro_file
+
+    where = os.fspath(path)
+    kind = "xacro" if where.lower().endswith(".xacro") else "URDF"
     if not os.path.exists(where):
-        raise RobotDescriptionError(f"{where}: URDF file not found")
+        raise RobotDescriptionError(f"{where}: {kind} file not found")
     if not os.path.isfile(where):
-        raise RobotDescriptionError(f"{where}: not a file (expected a URDF file)")
-    _strict_xml_checks(where)
+        raise RobotDescriptionError(f"{where}: not a file (expected a {kind} file)")
+    if is_xacro_file(where):
+        return expand_xacro(where, xacro_args=xacro_args, package_dirs=package_dirs)
+    if xacro_args:
+        raise RobotDescriptionError(
+            f"{where}: xacro arguments {', '.join(sorted(xacro_args))} given, but the file is a plain URDF "
+            "(no xacro elements)")
+    with open(where, "rb") as handle:
+        return handle.read().decode("utf-8", errors="replace")
+
+
+def _parse(where: str, text: str):
+    """Parse the URDF ``text`` (read from ``where``) with yourdfpy after strict XML checks."""
+    _strict_xml_checks(where, text)
     import yourdfpy
 
     try:
         with np.errstate(all="ignore"):  # non-finite origins are refused by name later, not warned about
             return yourdfpy.URDF.load(
-                where,
+                io.BytesIO(text.encode("utf-8")),
                 build_scene_graph=False,
                 build_collision_scene_graph=False,
                 load_meshes=False,
@@ -128,7 +198,7 @@ def _parse(where: str):
         raise RobotDescriptionError(f"{where}: cannot read URDF ({type(exc).__name__}: {exc})") from exc
 
 
-def _strict_xml_checks(where: str) -> None:
+def _strict_xml_checks(where: str, text: str) -> None:
     """Checks yourdfpy does not make (it silently repairs or defaults these).
 
     yourdfpy re-parses broken XML in lxml's *recover* mode (so a truncated file loads as a
@@ -136,7 +206,7 @@ def _strict_xml_checks(where: str) -> None:
     mass value to 0; hence this one strict pass with the standard library's ElementTree.
     """
     try:
-        root = ElementTree.parse(where).getroot()
+        root = ElementTree.fromstring(text.encode("utf-8"))
     except ElementTree.ParseError as exc:
         raise RobotDescriptionError(f"{where}: malformed XML ({exc})") from exc
     if root.tag != "robot":
@@ -144,9 +214,7 @@ def _strict_xml_checks(where: str) -> None:
     for element in root.iter():
         if isinstance(element.tag, str) and element.tag.startswith("{" + XACRO_NAMESPACE):
             raise RobotDescriptionError(
-                f"{where}: contains xacro element <{element.tag.split('}')[1]}>; "
-                "expand it first (xacro file.urdf.xacro > file.urdf)"
-            )
+                f"{where}: xacro element <{element.tag.split('}')[1]}> left after expansion")
     for link in root.findall("link"):
         name = link.get("name")
         inertial = link.find("inertial")
@@ -252,16 +320,50 @@ def _path_joints(tree: _Tree, link: str) -> list:
     return path[::-1]
 
 
-def _default_tool(tree: _Tree, link: str) -> str:
-    """End of the single fixed path below ``link``, or ``link`` itself when it forks."""
-    current = link
-    while True:
-        children = tree.child_joints[current]
-        if not children:
-            return current
-        if len(children) > 1:
-            return link
-        current = children[0].child
+#: Names of the standard tool frame, most preferred first (ROS-Industrial's tool0 first). A link
+#: matches a name exactly or as a suffix after "_" (``panda_tcp``, ``left_tool0``).
+STANDARD_TOOL_FRAMES = ("tool0", "tcp", "tool_center_point", "tool_frame", "tool", "ee_link", "end_effector",
+                        "end_effector_link", "ee", "flange")
+
+
+def _fixed_subtree(tree: _Tree, link: str) -> list:
+    """Every link rigidly attached below ``link`` by fixed joints, ``link`` first."""
+    links, stack = [], [link]
+    while stack:
+        current = stack.pop(0)
+        links.append(current)
+        stack.extend(j.child for j in tree.child_joints[current] if not _moving(j))
+    return links
+
+
+def _standard_tool(links) -> str | None:
+    """The link of ``links`` named as the most preferred standard tool frame, if exactly one."""
+    for frame in STANDARD_TOOL_FRAMES:
+        named = [link for link in links if link.lower() == frame or link.lower().endswith("_" + frame)]
+        if len(named) == 1:
+            return named[0]
+    return None
+
+
+def _default_tool(tree: _Tree, link: str) -> tuple:
+    """(tool link, how it was chosen) for a chain whose last moving joint's child is ``link``.
+
+    One fixed path below ``link``: its end (``flange`` → ``tool0``). Several fixed leaves: the
+    standard tool frame among the fixed links below (:data:`STANDARD_TOOL_FRAMES`), else ``link``.
+    """
+    below = _fixed_subtree(tree, link)
+    leaves = [name for name in below if not tree.child_joints[name]]
+    if below == [link]:
+        return link, "the child link of the last moving joint"
+    if len(leaves) == 1 and all(len(tree.child_joints[name]) <= 1 for name in below):
+        return leaves[0], f"the end of the fixed links below {link!r}"
+    standard = _standard_tool(below[1:])
+    listed = ", ".join(repr(leaf) for leaf in leaves)
+    if standard is not None:
+        return standard, f"the standard tool frame among the fixed links below {link!r} ({listed})"
+    return link, (f"the child link of the last moving joint, because several fixed links hang below it "
+                  f"({listed}) and none is a standard tool frame; choose another with --tip LINK "
+                  f"(Python: tip=...)")
 
 
 def _moving(joint) -> bool:
@@ -281,7 +383,7 @@ def _select_chain(tree: _Tree, tip: str | None):
             raise RobotDescriptionError(
                 f"{where}: no moving joint between the root link {tree.root!r} and tip {tip!r}"
             )
-        return chain, tip
+        return chain, tip, "given as the tip"
     moving = [j for j in tree.joints.values() if _moving(j)]
     if not moving:
         raise RobotDescriptionError(f"{where}: the robot has no moving joint")
@@ -292,7 +394,7 @@ def _select_chain(tree: _Tree, tip: str | None):
             below.add(ancestor.name)
     leaves = [j for j in moving if j.name not in below]
     if len(leaves) > 1:
-        tips = sorted(_default_tool(tree, j.child) for j in leaves)
+        tips = sorted(_default_tool(tree, j.child)[0] for j in leaves)
         paths = [[j.parent for j in _path_joints(tree, leaf.child)] for leaf in leaves]
         fork = tree.root
         for links in zip(*paths):
@@ -301,15 +403,15 @@ def _select_chain(tree: _Tree, tip: str | None):
             fork = links[0]
         hint = ""
         if any(_moving(j) for j in _path_joints(tree, fork)):
-            hint = f" (or tip={fork!r}, where they fork, to lock all branches)"
-        raise RobotDescriptionError(
+            hint = f" (or {fork!r}, where they fork, to lock all branches)"
+        raise BranchingChainError(
             f"{where}: the moving joints branch ({', '.join(repr(j.name) for j in leaves)} "
-            f"end different branches); choose the chain with tip= one of "
-            f"{', '.join(repr(t) for t in tips)}{hint}"
-        )
+            f"end different branches); choose the chain with --tip LINK (Python: tip=...), one of "
+            f"{', '.join(repr(t) for t in tips)}{hint}", tips=tips, fork=fork if hint else None)
     last = leaves[0]
     chain = [j for j in _path_joints(tree, last.child) if _moving(j)]
-    return chain, _default_tool(tree, last.child)
+    tool, choice = _default_tool(tree, last.child)
+    return chain, tool, choice
 
 
 def _check_chain_joints(tree: _Tree, chain: list) -> None:
@@ -535,4 +637,5 @@ def _assemble(tree, chain, tool, locked, poses, bodies, gravity) -> ChainModel:
         effort=np.array(effort),
         velocity=np.array(velocity),
         locked_joints=tuple(j.name for j in locked),
+        base_name=tree.root,
     )

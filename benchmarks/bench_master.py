@@ -207,7 +207,8 @@ def case_ssp_fmpy(ssp: str) -> float:
 def case_scenario_master(toml: str, record: str) -> float:
     """Our master on the scenario (its Gauss-Seidel scheme), variant nominal."""
     from robopid.cosim import simulate
-    from robopid.scenario import build_system, load_scenario, resolve_scenario
+    from robopid.scenario import load_scenario, resolve_scenario
+    from robopid.runs import build_system
 
     resolved = resolve_scenario(load_scenario(toml))
     system, exp = build_system(resolved, "nominal")

@@ -21,7 +21,8 @@ from pathlib import Path
 import psutil
 
 from robopid.cosim.master import simulate
-from robopid.scenario import build_system, parse_scenario, resolve_scenario
+from robopid.scenario import parse_scenario, resolve_scenario
+from robopid.runs import build_system
 
 ROOT = Path(__file__).resolve().parents[1]
 

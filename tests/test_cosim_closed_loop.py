@@ -406,10 +406,10 @@ variables = ["plant.q", "plant.tau_dist"]
 
 
 def test_scenario_run_with_a_failing_fmu_reports_it_and_keeps_the_rows(neuroarm3_fmus, tmp_path):
-    """The same failure through `robopid.scenario.run_scenario` (what ``robopid run`` does): the
+    """The same failure through `robopid.runs.run_scenario` (what ``robopid run`` does): the
     variant's failure names the FMU, the call and the time, and the rows recorded up to the
     failure are in the report's ``partial_csv``."""
-    from robopid.scenario import run_scenario
+    from robopid.runs import run_scenario
 
     path = tmp_path / "blowup.toml"
     path.write_text(FAILING_SCENARIO.format(**neuroarm3_fmus))
@@ -484,7 +484,8 @@ def test_third_party_lag_actuator_between_controller_and_plant(neuroarm3_fmus, t
     T = 0.1 ms (e^(−h/T) = 4.5e-5) the loop is the direct loop with tau one step late (measured:
     max 2.1e-3 rad from the direct connection at h = 1 ms). With T = 20 ms the loop deviates more
     (up to 2.4e-2 rad on joint 3) but still converges to q_ref."""
-    from robopid.scenario import build_system, load_scenario, resolve_scenario
+    from robopid.scenario import load_scenario, resolve_scenario
+    from robopid.runs import build_system
 
     path = tmp_path / "actuator_lag.toml"
     path.write_text(LAG_SCENARIO.format(plant=neuroarm3_fmus["plant"], controller=neuroarm3_fmus["controller"],

@@ -310,7 +310,8 @@ def _scenario_copy(fmus, tmp_path, text=None):
 
 
 def test_swap_scenario_selects_each_plant_fmu(fmus, tmp_path):
-    from robopid.scenario import load_scenario, resolve_scenario, variant_job
+    from robopid.scenario import load_scenario, resolve_scenario
+    from robopid.runs import variant_job
 
     resolved = resolve_scenario(load_scenario(_scenario_copy(fmus, tmp_path)), require_binaries=True)
     plants = {label: Path(c["fmu"]).name for label in resolved.parameters

@@ -2,7 +2,7 @@
 
 Each shipped scenario (``paper_fig5.toml``: λ = 0.5 s, ``paper_fig6.toml``: λ = 0.1 s,
 ``mass_decrease.toml``) is copied into a temporary directory with its FMU paths pointed at the
-FMUs built for this session, and run with `robopid.scenario.run_scenario` (each variant in its
+FMUs built for this session, and run with `robopid.runs.run_scenario` (each variant in its
 own process), i.e. exactly what ``robopid run`` does. The assertions use the metrics of
 `robopid.metrics` (cross-checked here against a brute-force overshoot) and the recorded
 trajectories in ``results.csv``. The measured tables are in ``docs/results.md``.
@@ -61,7 +61,7 @@ def study(neuroarm3_fmus, tmp_path_factory):
 
     def get(name):
         if name not in cache:
-            from robopid.scenario import run_scenario
+            from robopid.runs import run_scenario
 
             work = tmp_path_factory.mktemp(name)
             text = (ROOT / "scenarios" / f"{name}.toml").read_text()

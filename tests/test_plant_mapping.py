@@ -73,7 +73,7 @@ def _read(path: Path) -> dict:
 
 
 def _run(tmp_path, name, text):
-    from robopid.scenario import run_scenario
+    from robopid.runs import run_scenario
 
     path = tmp_path / f"{name}.toml"
     path.write_text(text, encoding="utf-8")
@@ -138,7 +138,7 @@ def test_without_the_sign_flip_the_loop_differs(fmus, tmp_path):
     path = tmp_path / "wrong.toml"
     path.write_text(mapped_scenario(fmus, gains=wrong, signs=(1.0, 1.0, 1.0)).replace('"mapped"', '"wrong"'),
                     encoding="utf-8")
-    from robopid.scenario import run_scenario
+    from robopid.runs import run_scenario
 
     report = run_scenario(path, tmp_path / "wrong", progress=False)
     if report.failures:  # the wrong loop may blow up: different by definition

@@ -179,5 +179,5 @@ def test_no_pickle_or_code_execution_in_the_package():
         for m in pattern.finditer(path.read_text(encoding="utf-8")):
             offenders.append(f"{path.relative_to(SRC)}: {m.group(0).strip()}")
     assert offenders == []
-    scenario_src = (SRC / "scenario.py").read_text(encoding="utf-8")
-    assert "tomllib.loads" in scenario_src and "allow_pickle=False" in scenario_src
+    assert "tomllib.loads" in (SRC / "scenario" / "parse.py").read_text(encoding="utf-8")
+    assert "allow_pickle=False" in (SRC / "runs" / "jobs.py").read_text(encoding="utf-8")

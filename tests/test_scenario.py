@@ -548,7 +548,7 @@ def _reference(mass, lam=0.5, q0=0.25, r=1.0, h=0.01, stop=8.0, t_d=4.0, d=0.5):
 @pytest.mark.fmu
 def test_run_scenario_matches_independent_recursion(toy_fmus, tmp_path):
     from robopid.metrics import read_results_csv, step_metrics
-    from robopid.scenario import run_scenario
+    from robopid.runs import run_scenario
 
     path = tmp_path / "toy.toml"
     path.write_text(TOY.format(fmus=toy_fmus, variants=VARIANTS))
@@ -581,7 +581,7 @@ def test_run_scenario_matches_independent_recursion(toy_fmus, tmp_path):
 @pytest.mark.fmu
 def test_failing_variant_does_not_lose_the_others(toy_fmus, tmp_path, capsys):
     from robopid.metrics import read_results_csv
-    from robopid.scenario import run_command
+    from robopid.cli.run import run_command
 
     variants = "".join(f'[[variants]]\nlabel = "{lab}"\n"plant.mass_factor" = {m}\n'
                        for lab, m in (("a", 1.0), ("broken", 0.0), ("crash", -1.0), ("c", 2.0)))
@@ -602,7 +602,7 @@ def test_failing_variant_does_not_lose_the_others(toy_fmus, tmp_path, capsys):
 @pytest.mark.fmu
 def test_resume_keeps_completed_variants(toy_fmus, tmp_path, monkeypatch):
     import robopid.cosim.master as master
-    from robopid.scenario import run_scenario
+    from robopid.runs import run_scenario
 
     path = tmp_path / "toy.toml"
     path.write_text(TOY.format(fmus=toy_fmus, variants=VARIANTS))
@@ -627,7 +627,7 @@ def test_paper_fig5_nominal_with_built_fmus_follows_the_closed_loop(tmp_path):
     """Shipped scenario + the project's FMUs: nominal q_i(t) vs q0 + (r - q0) L^-1[(λs/4+1)/(s(λs+1)^4)]."""
     builder = pytest.importorskip("robopid.fmu.builder")
     from robopid.metrics import read_results_csv
-    from robopid.scenario import run_scenario
+    from robopid.runs import run_scenario
 
     builder.build_builtin_fmus(tmp_path / "fmus")
     text = (ROOT / "scenarios" / "paper_fig5.toml").read_text()

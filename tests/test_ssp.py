@@ -66,7 +66,8 @@ _CHILD = textwrap.dedent(
         np.save(out, r)
     elif case == "scenario_master":          # our master on the scenario file (variant argv[4])
         from robopid.cosim import simulate
-        from robopid.scenario import build_system, load_scenario, resolve_scenario
+        from robopid.scenario import load_scenario, resolve_scenario
+        from robopid.runs import build_system
         resolved = resolve_scenario(load_scenario(src))
         system, experiment = build_system(resolved, sys.argv[4])
         r = simulate(system, experiment, record=list(resolved.record))

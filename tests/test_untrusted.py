@@ -53,7 +53,7 @@ def test_any_name_becomes_one_safe_folder_name(name):
 
 def test_a_scenario_name_cannot_choose_where_results_go(tmp_path, monkeypatch):
     """``name = "../../x"``: the default output folder is results/x, inside the working folder."""
-    import robopid.scenario as scenario_module
+    import robopid.cli.run as scenario_module
 
     text = FIG6.read_text()
     text = re.sub(r'(?m)^name = ".*"$', 'name = "../../x"', text, count=1)

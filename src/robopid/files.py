@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["default_file_mode", "publish"]
+__all__ = ["default_file_mode", "publish", "write_text_atomic", "folder_lock", "FolderInUse"]
 
 
 def _umask() -> int:
@@ -84,3 +84,24 @@ class folder_lock:
             os.close(self.fd)
             self.fd = None
         return False
+
+
+def write_text_atomic(path, text: str) -> None:
+    """Write ``text`` (UTF-8) to a temporary file beside ``path``, flush it to disk, then rename it
+    over ``path``: a reader sees the old file or the new one, never half of it."""
+    import tempfile
+    from pathlib import Path
+
+    path = Path(path)
+    with tempfile.NamedTemporaryFile("w", dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False,
+                                     encoding="utf-8") as handle:
+        tmp = handle.name
+        try:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        except BaseException:
+            handle.close()
+            os.unlink(tmp)
+            raise
+    publish(tmp, path)

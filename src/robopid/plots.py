@@ -9,11 +9,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from robopid.metrics import MetricsError, joint_columns, per_joint as _per_joint, split_variants
+from robopid.metrics import MetricsError, joint_columns, split_variants
+from robopid.metrics import per_joint as _per_joint
 
 __all__ = ["plot_joint_responses", "plot_torques", "plot_signals"]
 

@@ -42,7 +42,6 @@ from __future__ import annotations
 import atexit
 import json
 import math
-import os
 import re
 import shutil
 import sys
@@ -263,7 +262,8 @@ def export_ssp(scenario, out, variant: str | None = None) -> Path:
     """
     from robopid.cosim.fmu import load_fmu
     from robopid.cosim.stimuli import Constant
-    from robopid.scenario import Scenario, build_system, load_scenario, resolve_scenario
+    from robopid.runs import build_system
+    from robopid.scenario import Scenario, load_scenario, resolve_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     resolved = resolve_scenario(sc)
@@ -830,8 +830,8 @@ def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: b
 
 def _write_ssp_summary(out: Path, path, ssp, status: str, rows) -> None:
     """``summary.md`` of an SSP run: the archive, the experiment, how the run ended, what is kept."""
+    from robopid.files import write_text_atomic as _write_text_atomic
     from robopid.markdown import md_code, md_line
-    from robopid.scenario import _write_text_atomic
 
     ex = ssp.experiment
     lines = [f"# {md_line(ssp.name)}", "", f"SSP archive: {md_code(path)}", "",
@@ -885,7 +885,12 @@ def container_fmu(ssp_path, out, step_size_s: float | None = None) -> Path:
     from fmpy.container_fmu.cli import create_container_fmu
     from fmpy.container_fmu.config import Component as CComponent
     from fmpy.container_fmu.config import Connection as CConnection
-    from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
+    from fmpy.model_description import (
+        CoSimulation,
+        DefaultExperiment,
+        ModelDescription,
+        ModelVariable,
+    )
 
     from robopid.cosim.fmu import load_fmu
 

@@ -16,7 +16,11 @@ Parts: :mod:`.fmu` (one FMU file / instance), :mod:`.connections` (checks),
 :mod:`.stimuli`, :mod:`.recorders`, :mod:`.master` (composition), :mod:`.errors`.
 """
 
-from robopid.cosim.algorithm import CouplingScheme, FixedStepAlgorithm, feedthrough_order
+from robopid.cosim.algorithm import (
+    CouplingScheme,
+    FixedStepAlgorithm,
+    feedthrough_order,
+)
 from robopid.cosim.connections import Connection, check_connections
 from robopid.cosim.errors import (
     AlgebraicLoopError,
@@ -27,8 +31,20 @@ from robopid.cosim.errors import (
     SystemCheckError,
 )
 from robopid.cosim.fmu import FmuDescription, FmuInstance, Variable, check_fmu, load_fmu
-from robopid.cosim.master import Component, Experiment, Observer, System, default_record, simulate
-from robopid.cosim.recorders import Recorder, Results, read_results_csv, write_results_csv
+from robopid.cosim.master import (
+    Component,
+    Experiment,
+    Observer,
+    System,
+    default_record,
+    simulate,
+)
+from robopid.cosim.recorders import (
+    Recorder,
+    Results,
+    read_results_csv,
+    write_results_csv,
+)
 from robopid.cosim.stimuli import (
     Constant,
     GaussianNoise,

@@ -70,6 +70,7 @@ from robopid.cosim.connections import Connection
 from robopid.cosim.errors import AlgebraicLoopError, CosimConfigError, CosimError
 from robopid.cosim.fmu import FmuInstance
 
+
 class CouplingScheme(enum.Enum):
     """How inputs are computed at a communication point (see the module docstring).
 

@@ -17,15 +17,13 @@ import shutil
 import tempfile
 import threading
 import zipfile
-from xml.etree import ElementTree
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 from typing import Mapping
+from xml.etree import ElementTree
 
 import fmpy
 from fmpy import extract, read_model_description
-
-from ..untrusted import check_archive
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -35,6 +33,8 @@ from fmpy.fmi2 import (
 )
 
 from robopid.cosim.errors import FmuFileError
+
+from ..untrusted import check_archive
 
 _STATUS_LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 LOG_BUFFER_SIZE = 200

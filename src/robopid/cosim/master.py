@@ -17,13 +17,27 @@ from typing import Callable, Iterable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from robopid.cosim.algorithm import CouplingScheme, FixedStepAlgorithm, feedthrough_order
-from robopid.cosim.connections import Connection, SUPPORTED_TYPES, check_connections, split_name
-from robopid.cosim.errors import CosimError, ExperimentError, FmuFileError, SystemCheckError
+from robopid import interrupts
+from robopid.cosim.algorithm import (
+    CouplingScheme,
+    FixedStepAlgorithm,
+    feedthrough_order,
+)
+from robopid.cosim.connections import (
+    SUPPORTED_TYPES,
+    Connection,
+    check_connections,
+    split_name,
+)
+from robopid.cosim.errors import (
+    CosimError,
+    ExperimentError,
+    FmuFileError,
+    SystemCheckError,
+)
 from robopid.cosim.fmu import FmiCallFailed, FmuDescription, FmuInstance, load_fmu
 from robopid.cosim.recorders import Recorder, Results
 from robopid.cosim.stimuli import Signal
-from robopid import interrupts
 
 _GET_FUNCTION = {"Real": "get_real", "Integer": "get_integer", "Enumeration": "get_integer", "Boolean": "get_boolean"}
 

@@ -16,9 +16,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from robopid.files import publish
-
 from robopid.errors import DimensionError
+from robopid.files import publish
 
 
 class Results:

@@ -30,7 +30,15 @@ import xml.etree.ElementTree as ElementTree
 
 import numpy as np
 
-from .base import EngineBase, EngineError, check_gravity, check_positive, locked_positions, rigid_groups, substep_count
+from .base import (
+    EngineBase,
+    EngineError,
+    check_gravity,
+    check_positive,
+    locked_positions,
+    rigid_groups,
+    substep_count,
+)
 
 __all__ = ["MujocoEngine", "reduced_urdf"]
 

@@ -20,7 +20,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import EngineBase, EngineError, check_gravity, check_positive, locked_positions, substep_count
+from .base import (
+    EngineBase,
+    EngineError,
+    check_gravity,
+    check_positive,
+    locked_positions,
+    substep_count,
+)
 
 __all__ = ["PinocchioEngine"]
 

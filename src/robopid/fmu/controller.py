@@ -36,8 +36,16 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import (INITIALIZATION_MODE, MAX_SUBSTEPS_PER_STEP, POSITION_BOUND, STEP_COMPLETE, ArrayIOSlave,
-                         FmuCallError, FmuParameterError, fmi_call)
+from .slave_base import (
+    INITIALIZATION_MODE,
+    MAX_SUBSTEPS_PER_STEP,
+    POSITION_BOUND,
+    STEP_COMPLETE,
+    ArrayIOSlave,
+    FmuCallError,
+    FmuParameterError,
+    fmi_call,
+)
 from .variables import MODES, controller_variables
 
 _INF = math.inf

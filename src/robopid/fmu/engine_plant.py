@@ -23,9 +23,21 @@ import sys
 from pythonfmu.enums import Fmi2Status
 
 from .robot_json import joint_summary
-from .slave_base import (INITIALIZATION_MODE, MAX_SUBSTEPS_PER_STEP, PLANT_PARAMETER_CHECKS, REQUIREMENTS,
-                         STEP_COMPLETE, FmuParameterError, FmuRequirementError, TableSlave, escape_log, fmi_call,
-                         missing_requirements, requirement_message, time_tolerance)
+from .slave_base import (
+    INITIALIZATION_MODE,
+    MAX_SUBSTEPS_PER_STEP,
+    PLANT_PARAMETER_CHECKS,
+    REQUIREMENTS,
+    STEP_COMPLETE,
+    FmuParameterError,
+    FmuRequirementError,
+    TableSlave,
+    escape_log,
+    fmi_call,
+    missing_requirements,
+    requirement_message,
+    time_tolerance,
+)
 from .variables import INTEGRATORS, MUJOCO_INTEGRATORS, engine_plant_variables
 
 #: File name of the robot's URDF inside an engine plant FMU's resources.

@@ -27,8 +27,14 @@ from pathlib import Path
 
 from ..errors import RobopidError
 from ..files import publish
+from .python_record import (
+    RECORD_NAME,
+    PythonRecord,
+    PythonRecordError,
+    describe_python,
+    user_record_path,
+)
 from .slave_base import _version_tuple
-from .python_record import RECORD_NAME, PythonRecord, PythonRecordError, describe_python, user_record_path
 
 #: Where a record can be written: inside the FMU, per user, or a file of the caller's.
 TARGETS = ("fmu", "user", "file")

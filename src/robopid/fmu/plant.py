@@ -21,11 +21,23 @@ from __future__ import annotations
 import math
 
 from .robot_json import joint_summary
-from .slave_base import (INITIALIZATION_MODE, MAX_SUBSTEPS_PER_STEP, OPTIONAL_REQUIREMENTS, PLANT_PARAMETER_CHECKS,
-                         POSITION_BOUND, STEP_COMPLETE, STEP_WORK_BUDGET_S, TORQUE_BOUND, VELOCITY_BOUND,
-                         ArrayIOSlave, FmuCallError, FmuParameterError, fmi_call, missing_requirements)
+from .slave_base import (
+    INITIALIZATION_MODE,
+    MAX_SUBSTEPS_PER_STEP,
+    OPTIONAL_REQUIREMENTS,
+    PLANT_PARAMETER_CHECKS,
+    POSITION_BOUND,
+    STEP_COMPLETE,
+    STEP_WORK_BUDGET_S,
+    TORQUE_BOUND,
+    VELOCITY_BOUND,
+    ArrayIOSlave,
+    FmuCallError,
+    FmuParameterError,
+    fmi_call,
+    missing_requirements,
+)
 from .variables import INTEGRATORS, plant_variables
-
 
 _INF = math.inf
 _BOUND = POSITION_BOUND

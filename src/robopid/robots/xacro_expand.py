@@ -164,7 +164,9 @@ def expand_xacro(path, xacro_args=None, package_dirs=None) -> str:
     import xml.parsers.expat
 
     import xacro
-    from xacrodoc import packages  # importing xacrodoc points xacro's $(find) at its package finder
+    from xacrodoc import (
+        packages,  # importing xacrodoc points xacro's $(find) at its package finder
+    )
 
     with _LOCK:
         packages.reset()

@@ -1,0 +1,146 @@
+"""``robopid run``: a scenario file (TOML) or an SSP archive; options, exit statuses, the printed
+metrics table."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from robopid.runs import run_scenario
+from robopid.scenario import ScenarioError, load_scenario
+
+from .common import PROG
+
+
+def run_command(argv: Sequence[str] | None = None) -> int:
+    """``robopid run SCENARIO.toml [--out DIR] [--resume] [--no-progress]``; returns the exit code.
+
+    Prints the metrics table; 0 when every variant completed, 1 when one failed,
+    2 for an invalid scenario (all problems printed to stderr), 130 after Ctrl-C / SIGINT
+    (results of the completed variants written; continue with ``--resume``).
+    """
+    parser = argparse.ArgumentParser(prog="robopid run", description="Run a scenario file.")
+    configure_run_parser(parser)
+    args = parser.parse_args(argv)
+    return run_from_args(args)
+
+
+def configure_run_parser(parser) -> None:
+    """Declare the options of ``robopid run`` on an argparse parser."""
+    parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (docs/scenario-format.md)")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="output directory (default: results/<scenario name>)")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the variants already in DIR/results.csv and run only the others")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    parser.add_argument("--max-memory-mb", type=float, metavar="MB", default=None,
+                        help="largest memory one run may allocate before its first step (default: half the "
+                             "machine's memory; also ROBOPID_MAX_MEMORY_MB)")
+    limits = parser.add_argument_group("untrusted archives (FMUs, SSP; see robopid.untrusted)")
+    limits.add_argument("--max-extract-mb", type=float, metavar="MB", default=None,
+                        help="largest uncompressed size of one archive (default 2048 MiB)")
+    limits.add_argument("--max-compression-ratio", type=float, metavar="R", default=None,
+                        help="largest compression ratio of a member above 1 MiB (default 200)")
+    limits.add_argument("--max-archive-members", type=int, metavar="N", default=None,
+                        help="most members in one archive (default 20000)")
+    limits.add_argument("--allow-external-fmu", action="store_true",
+                        help="SSP only: load components whose source lies outside the archive (warned)")
+
+
+def apply_archive_options(args) -> None:
+    """The archive and memory limits of ``robopid run`` for this process (ValueError for a bad value)."""
+    from robopid.untrusted import set_extract_limits
+
+    set_extract_limits(max_extract_mb=args.max_extract_mb, max_ratio=args.max_compression_ratio,
+                       max_members=args.max_archive_members)
+    if args.max_memory_mb is not None:
+        if not (args.max_memory_mb > 0 and math.isfinite(args.max_memory_mb)):
+            raise ValueError(f"--max-memory-mb {args.max_memory_mb!r}; expected a number of MiB > 0")
+        os.environ["ROBOPID_MAX_MEMORY_MB"] = repr(float(args.max_memory_mb))  # the variant processes too
+
+
+def run_from_args(args) -> int:
+    """Implementation of ``robopid run`` for parsed arguments (see `configure_run_parser`)."""
+    from robopid import interrupts
+    from robopid.metrics import format_metrics_markdown
+    from robopid.untrusted import safe_path_component
+
+    try:
+        apply_archive_options(args)
+    except ValueError as exc:
+        print(f"robopid run: {exc}", file=sys.stderr)
+        return 2
+    try:
+        scenario = load_scenario(args.scenario)
+        # the name comes from the file: one safe folder name under results/, never a path
+        out = Path(args.out) if args.out else Path("results") / safe_path_component(scenario.name, "scenario")
+        # SIGINT and SIGTERM end the run the same way: raised here at once (the FMUs run in the
+        # variant processes, which stop between two steps and hand over their rows)
+        with interrupts.interruptible():
+            report = run_scenario(scenario, out, progress=args.progress, resume=args.resume)
+    except ScenarioError as exc:
+        print(f"robopid run: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:  # outside a variant (loading, metrics): whatever was written stays
+        stopped = interrupts.as_run_interrupted(exc)
+        print(f"robopid run: interrupted ({stopped.signal_name})", file=sys.stderr)
+        return stopped.exit_code
+    except OSError as exc:  # output directory not writable, disk full: the previous files stay intact
+        print(f"robopid run: cannot write the results: {exc}", file=sys.stderr)
+        return 1
+    if report.metrics:
+        print(format_metrics_markdown(report.metrics), end="")
+    for label, message in report.failures.items():
+        print(f"robopid run: variant {label!r} failed: {message}", file=sys.stderr)
+    print(f"wrote {report.summary_md}" + (f", {report.results_csv}" if report.results_csv else "")
+          + "".join(f", {p}" for p in report.figures))
+    return report.exit_code
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = "Run a scenario file: results.csv, summary.md and figures in --out; print the metrics."
+    configure_run_parser(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    if str(args.scenario).endswith(".ssp"):
+        return _run_ssp(args)
+    return run_from_args(args)
+
+
+
+def _run_ssp(args: argparse.Namespace) -> int:
+    """``robopid run OUT.ssp``: the archive's system with our master (results.csv in --out)."""
+    from robopid.cosim.errors import CosimConfigError, CosimError
+    from robopid.ssp import SspError, run_ssp
+
+    try:
+        apply_archive_options(args)
+    except ValueError as exc:
+        print(f"{PROG} run: {exc}", file=sys.stderr)
+        return 2
+    from robopid import interrupts
+
+    try:
+        with interrupts.interruptible():  # outside the steps (loading, writing): at once
+            path = run_ssp(args.scenario, args.out, progress=args.progress,
+                           allow_external_sources=args.allow_external_fmu)
+    except (SspError, CosimConfigError) as exc:
+        print(f"{PROG} run: {exc}", file=sys.stderr)
+        return 2
+    except CosimError as exc:
+        print(f"{PROG} run: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt as exc:
+        stopped = interrupts.as_run_interrupted(exc)
+        kept = getattr(stopped, "partial_csv", None)
+        print(f"{PROG} run: interrupted ({stopped.signal_name})"
+              + (f"; the rows recorded so far are in {kept}" if kept else "; nothing was recorded yet"),
+              file=sys.stderr)
+        return stopped.exit_code
+    print(f"wrote {path}")
+    return 0

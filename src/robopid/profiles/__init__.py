@@ -1,0 +1,1 @@
+"""Profiles: the defaults of one kind of study that the generic layers must not know."""

@@ -1,0 +1,10 @@
+"""Running scenarios: jobs (a variant as plain data), executors (in this process, isolated in a
+child process, on a pool of processes), the store (the output folder: results files, the resume
+stamp) and the runner (:func:`run_scenario`). See docs/architecture.md."""
+
+from .executors import VariantFailed
+from .jobs import build_system, system_from_job, variant_job
+from .runner import EXIT_INTERRUPTED, EXIT_TERMINATED, RunReport, run_scenario
+
+__all__ = ["run_scenario", "RunReport", "EXIT_INTERRUPTED", "EXIT_TERMINATED", "VariantFailed", "build_system",
+           "variant_job", "system_from_job"]

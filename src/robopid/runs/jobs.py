@@ -1,0 +1,116 @@
+"""A variant as a job: plain JSON data (:func:`variant_job`) → the master's ``(System, Experiment)``
+(:func:`system_from_job`); recorded results as ``.npz`` of plain arrays."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+from robopid.scenario.model import StimulusSpec, _frozen
+from robopid.scenario.resolve import ResolvedScenario, variant_fmu
+
+
+def _signal(stim: StimulusSpec):
+    from robopid.cosim import stimuli as st
+
+    f = stim.fields
+    if stim.kind == "constant":
+        return st.Constant(float(f["value"]))
+    if stim.kind == "step":
+        return st.Step(time_s=float(f["time"]), before=float(f["before"]), after=float(f["after"]))
+    if stim.kind == "ramp":
+        return st.Ramp(slope=float(f["slope"]), start_s=float(f["start_time"]), offset=float(f["offset"]),
+                       stop_s=float(f["stop_time"]))
+    if stim.kind == "sine":
+        return st.Sine(amplitude=float(f["amplitude"]), frequency_hz=float(f["frequency_hz"]),
+                       phase_rad=float(f["phase"]), offset=float(f["offset"]))
+    if stim.kind == "table":
+        return st.Table(tuple(f["times"]), tuple(f["values"]), f["interpolation"], source=stim.key or stim.target)
+    filt = None if f["filter"] == "none" else f["filter"]
+    return st.GaussianNoise(std=float(f["std"]), cutoff_hz=None if f["cutoff_hz"] is None else float(f["cutoff_hz"]),
+                            seed=int(f["seed"]), filter=filt, order=int(f["order"]), mean=float(f["mean"]))
+
+
+def _plain(value):
+    """Tuples -> lists, recursively (the job is JSON)."""
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    return value
+
+
+def variant_job(resolved: ResolvedScenario, label: str) -> dict:
+    """Everything needed to simulate variant ``label``, as plain JSON-compatible data.
+
+    Keys: ``components`` (name, fmu path, parameters, start values, step_multiple),
+    ``connections``, ``stimuli`` (target, kind, fields), ``experiment`` (start, stop, step in s,
+    algorithm), ``record`` and ``record_every``.  `system_from_job` builds the master's objects
+    from it; the isolated child process receives exactly this (as JSON, never a pickle).
+    """
+    sc = resolved.scenario
+    components = []
+    for name, comp in sc.components.items():
+        values = resolved.parameters[label][name]
+        variables = resolved.variables[name]
+        components.append({
+            "name": name,
+            "fmu": str(variant_fmu(sc, label, name)),
+            "parameters": {k: v for k, v in values.items() if variables[k].causality == "parameter"},
+            "start": {k: v for k, v in values.items() if variables[k].causality != "parameter"},
+            "step_multiple": comp.step_multiple,
+        })
+    ex = sc.experiment
+    return _plain({
+        "label": label,
+        "components": components,
+        "connections": [{"source": c.source, "target": c.target, "gain": c.gain, "offset": c.offset}
+                        for c in resolved.connections],
+        "stimuli": [{"target": s.target, "kind": s.kind, "key": s.key, "fields": dict(s.fields)}
+                    for s in resolved.stimuli],
+        "experiment": {"start": ex.start, "stop": ex.stop, "step": ex.step, "algorithm": ex.algorithm},
+        "record": list(resolved.record),
+        "record_every": sc.record.every,
+    })
+
+
+def system_from_job(job: Mapping):
+    """The master's ``(System, Experiment)`` from a `variant_job` dictionary."""
+    from robopid.cosim.algorithm import CouplingScheme
+    from robopid.cosim.connections import Connection
+    from robopid.cosim.master import Component, Experiment, System
+
+    components = [Component(c["name"], Path(c["fmu"]), dict(c["parameters"]), dict(c["start"]),
+                            int(c["step_multiple"])) for c in job["components"]]
+    connections = [Connection.between(c["source"], c["target"], c["gain"], c["offset"]) for c in job["connections"]]
+    stimuli = [(s["target"], _signal(StimulusSpec(s["target"], s["kind"], _frozen(s["fields"]), s.get("key", ""))))
+               for s in job["stimuli"]]
+    ex = job["experiment"]
+    scheme = CouplingScheme.JACOBI if ex["algorithm"] == "jacobi" else CouplingScheme.GAUSS_SEIDEL
+    experiment = Experiment(float(ex["start"]), float(ex["stop"]), float(ex["step"]), scheme)
+    return System(components, connections, stimuli), experiment
+
+
+def build_system(resolved: ResolvedScenario, label: str):
+    """The master's ``(System, Experiment)`` for the variant ``label`` of a resolved scenario."""
+    return system_from_job(variant_job(resolved, label))
+
+
+def _save_results(results, path: str) -> None:
+    """Results -> ``.npz`` of plain float arrays and a name array (read back with allow_pickle=False)."""
+    import numpy as np
+
+    with open(path, "wb") as fh:
+        np.savez(fh, time=np.asarray(results.time, dtype=np.float64),
+                 values=np.asarray(results.values, dtype=np.float64), names=np.asarray(list(results.names), dtype=str))
+
+
+def _load_results(path: str):
+    import numpy as np
+
+    from robopid.cosim.recorders import Results
+
+    with np.load(path, allow_pickle=False) as data:
+        return Results(data["time"].copy(), [str(n) for n in data["names"]], data["values"].copy())
+
+

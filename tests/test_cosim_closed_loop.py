@@ -28,10 +28,9 @@ import numpy as np
 import pytest
 
 from robopid.control.analysis import load_disturbance_step_response, reference_step_response
-from robopid.cosim import (Component, Connection, Constant, CouplingScheme, Experiment, Step, System,
-                           simulate, write_results_csv)
+from robopid.cosim import Component, Connection, Constant, CouplingScheme, Experiment, Step, System, simulate
 from robopid.cosim.errors import SystemCheckError
-from robopid.cosim.recorders import read_results_csv
+from robopid.results import read_results_csv, write_results_csv
 
 pytestmark = pytest.mark.fmu
 

@@ -7,13 +7,15 @@ import inspect
 import pytest
 
 import robopid.cosim as cosim
+import robopid.results as results
 
 PUBLIC = [
     cosim.simulate,
     cosim.load_fmu,
     cosim.check_connections,
     cosim.feedthrough_order,
-    cosim.write_results_csv,
+    results.write_results_csv,
+    results.read_results_csv,
     cosim.Component,
     cosim.Connection,
     cosim.System,

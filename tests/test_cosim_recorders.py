@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from robopid.cosim import Results, read_results_csv, write_results_csv
+from robopid.results import Results, read_results_csv, write_results_csv
 from robopid.cosim.recorders import Recorder
 
 

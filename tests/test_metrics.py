@@ -198,7 +198,7 @@ def test_metrics_table_errors():
 
 
 def test_metrics_table_accepts_master_results(tmp_path):
-    from robopid.cosim.recorders import Results, read_results_csv as read_runs, write_results_csv
+    from robopid.results import Results, read_results_csv as read_runs, write_results_csv
 
     results, taus = _table()
     runs = {}

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from robopid.control.analysis import load_disturbance_step_response
-from robopid.cosim.recorders import read_results_csv
+from robopid.results import read_results_csv
 
 pytestmark = pytest.mark.fmu
 

@@ -384,13 +384,12 @@ def test_a_signal_keeps_completed_variants_the_partial_one_and_nothing_else_and_
     scratch.mkdir()
     env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05", TMPDIR=str(scratch))  # the slow variant takes 10 s
     proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(path), "--out", str(out),
-                             "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                             "--no-progress", "--workers", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     def child_running():
         assert _children_of_run(scratch), "the variant process should be running now"
 
     stdout, stderr = _interrupt(proc, signal_number, wait_s=1.0, before=child_running,  # inside the slow variant
-                                ready=lambda: (out / "results.csv").is_file()
-                                and variants_in(out / "results.csv") == ["a", "b"])
+                                ready=lambda: len(list((out / "variants").glob("*.csv"))) >= 2)
     assert proc.returncode == code, stderr
     assert f"interrupted ({name}) during variant 'slow'" in stderr and "Traceback" not in stderr
     assert variants_in(out / "results.csv") == ["a", "b"]  # the interrupted variant's rows are excluded
@@ -408,7 +407,7 @@ def test_a_signal_keeps_completed_variants_the_partial_one_and_nothing_else_and_
     again = robopid_run(path, "--out", out, "--resume", env=dict(os.environ, ROBOPID_TOY_DELAY_S="0"))
     assert again.returncode == 0, again.stderr
     for lab in ("a", "b"):
-        assert f"variant '{lab}' already completed in {out / 'results.csv'} (--resume): skipped" in again.stderr
+        assert f"variant '{lab}' already completed in {out} (--resume): skipped" in again.stderr
     assert "'slow' already" not in again.stderr and "'d' already" not in again.stderr
     assert variants_in(out / "results.csv") == ["a", "b", "slow", "d"]
     for lab in ("a", "b"):
@@ -420,7 +419,7 @@ def test_a_signal_keeps_completed_variants_the_partial_one_and_nothing_else_and_
 
 def test_keyboard_interrupt_in_process_keeps_completed(toy, tmp_path, monkeypatch):
     """The same contract without subprocesses: run_scenario returns a report with exit code 130."""
-    import robopid.runs.runner as scenario_mod
+    import robopid.runs.executors as executors
     from robopid.cosim.recorders import Results
 
     calls = []
@@ -433,9 +432,9 @@ def test_keyboard_interrupt_in_process_keeps_completed(toy, tmp_path, monkeypatc
         t = np.arange(3) * 0.01
         return Results(t, names, np.zeros((3, len(names))))
 
-    monkeypatch.setattr(scenario_mod, "_simulate_isolated", fake)
+    monkeypatch.setattr(executors, "simulate_isolated", fake)
     path = write(tmp_path, toy, [("a", {}), ("b", {}), ("c", {})])
-    report = run_scenario(path, tmp_path / "out", progress=False)
+    report = run_scenario(path, tmp_path / "out", progress=False, workers=1)
     assert calls == ["a", "b"] and report.interrupted == "b" and report.exit_code == 130
     assert report.completed == ("a",) and variants_in(tmp_path / "out" / "results.csv") == ["a"]
 
@@ -443,15 +442,16 @@ def test_keyboard_interrupt_in_process_keeps_completed(toy, tmp_path, monkeypatc
 # --- atomic writes -------------------------------------------------------------------------------------
 
 def test_interrupted_results_write_leaves_the_old_file_intact(toy, tmp_path, monkeypatch):
-    import robopid.cosim.recorders as recorders
-    from robopid.cosim.recorders import Results, write_results_csv
+    import robopid.results.files as recorders
+    import robopid.runs.store as store
+    from robopid.results import Results, write_results_csv
 
     target = tmp_path / "results.csv"
     runs = [(lab, Results(np.arange(1000) * 0.01, ["p.q[1]"], np.full((1000, 1), k))) for k, lab in
             enumerate(("a", "b", "c"))]
     write_results_csv(target, runs[:1])
     before = target.read_bytes()
-    real = recorders._format_block
+    real = recorders.format_block
     written = []
 
     def failing(label, results):
@@ -460,20 +460,20 @@ def test_interrupted_results_write_leaves_the_old_file_intact(toy, tmp_path, mon
         written.append(label)
         return real(label, results)
 
-    monkeypatch.setattr(recorders, "_format_block", failing)
+    monkeypatch.setattr(recorders, "format_block", failing)
     with pytest.raises(OSError, match="injected"):
         write_results_csv(target, runs)
     assert target.read_bytes() == before  # the old complete file, not a truncated new one
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv"]  # no temp file left
-    monkeypatch.setattr(recorders, "_format_block", lambda label, r: (_ for _ in ()).throw(KeyboardInterrupt()))
+    monkeypatch.setattr(recorders, "format_block", lambda label, r: (_ for _ in ()).throw(KeyboardInterrupt()))
     with pytest.raises(KeyboardInterrupt):
         write_results_csv(tmp_path / "fresh.csv", runs)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv"]  # no file with the final name
 
-    # and in a run: a writer failing on the second variant keeps results.csv of the first
+    # and in a run: a writer failing on the second variant keeps the first variant's file
     path = write(tmp_path, toy, [("a", {}), ("b", {})], stop=0.1)
     calls = []
-    real_write = recorders.write_results_csv
+    real_write = store.write_results_csv
 
     def write_once(p, items):
         calls.append(len(items))
@@ -481,12 +481,12 @@ def test_interrupted_results_write_leaves_the_old_file_intact(toy, tmp_path, mon
             raise OSError(28, "No space left on device (injected)")
         return real_write(p, items)
 
-    monkeypatch.setattr(recorders, "_format_block", real)
-    monkeypatch.setattr(recorders, "write_results_csv", write_once)
+    monkeypatch.setattr(recorders, "format_block", real)
+    monkeypatch.setattr(store, "write_results_csv", write_once)
     with pytest.raises(OSError, match="injected"):
-        run_scenario(path, tmp_path / "out", progress=False)
-    assert variants_in(tmp_path / "out" / "results.csv") == ["a"]
-    assert not list((tmp_path / "out").glob(".*.tmp"))
+        run_scenario(path, tmp_path / "out", progress=False, workers=1)
+    assert variants_in(tmp_path / "out" / "variants" / "001-a.csv") == ["a"]
+    assert not list((tmp_path / "out").rglob(".*.tmp"))
 
 
 # --- determinism -----------------------------------------------------------------------------------------
@@ -527,10 +527,11 @@ def test_ctrl_c_in_a_terminal_signals_the_whole_process_group(toy, tmp_path):
     out = tmp_path / "out"
     env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05")
     proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(path), "--out", str(out),
-                             "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                             "--no-progress", "--workers", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
     try:
-        assert _wait_for(lambda: (out / "results.csv").is_file(), proc), proc.communicate()
+        assert _wait_for(lambda: (out / "variants").is_dir() and any((out / "variants").glob("*.csv")), proc), \
+            proc.communicate()
         time.sleep(1.0)
         os.killpg(proc.pid, signal.SIGINT)  # what the terminal does: the whole foreground group
         _, stderr = proc.communicate(timeout=60)
@@ -650,7 +651,7 @@ def test_a_signal_during_an_ssp_run_keeps_the_rows_and_is_no_fmu_failure(toy, tm
     scratch.mkdir()
     env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05", TMPDIR=str(scratch))
     proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(archive), "--out", str(out),
-                             "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                             "--no-progress", "--workers", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     stdout, stderr = _interrupt(proc, signal_number, wait_s=4.0)  # loading, then about 40 of the 200 slow steps
     assert proc.returncode == code, stderr
     assert f"interrupted ({name}); the rows recorded so far are in {out / 'partial.csv'}" in stderr
@@ -675,7 +676,7 @@ def test_a_real_sigint_in_an_in_process_run_is_an_interruption_not_an_fmu_failur
     proc = subprocess.Popen([sys.executable, "-c", code, str(path), str(out)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
     stdout, stderr = _interrupt(proc, signal.SIGINT, wait_s=1.0,
-                                ready=lambda: (out / "results.csv").is_file() and variants_in(out / "results.csv") == ["a"])
+                                ready=lambda: len(list((out / "variants").glob("*.csv"))) >= 1)
     report = json.loads(next(line for line in stdout.splitlines() if line.startswith("REPORT="))[len("REPORT="):])
     assert report == {"interrupted": "slow", "by": "SIGINT", "code": 130, "failures": {}, "completed": ["a"]}, stderr
     assert variants_in(out / "partial.csv") == ["slow"]
@@ -688,20 +689,22 @@ def test_resume_checks_each_variant_and_never_tracebacks_on_a_corrupted_file(toy
     assert robopid_run(path, "--out", out).returncode == 0
     results = out / "results.csv"
     good = results.read_text()
+    variant_a = out / "variants" / "001-a.csv"  # what --resume reads: each variant's own file
+    good_a = variant_a.read_text()
     # one value of 'a' changed: 'a' runs again, 'b' is kept
-    lines = good.splitlines()
+    lines = good_a.splitlines()
     k = next(i for i, line in enumerate(lines) if line.startswith("a,") and i > 3)
     fields = lines[k].split(",")
     fields[-1] = repr(float(fields[-1]) + 1.0)
     lines[k] = ",".join(fields)
-    results.write_text("\n".join(lines) + "\n")
+    variant_a.write_text("\n".join(lines) + "\n")
     again = robopid_run(path, "--out", out, "--resume")
     assert again.returncode == 0, again.stderr
     assert "variant 'a' in" in again.stderr and "does not match the rows and checksum" in again.stderr
     assert "variant 'b' already completed" in again.stderr
-    assert results.read_text() == good  # 'a' recomputed exactly
-    # a truncated, garbled file: every variant again, no traceback
-    results.write_text(good[: len(good) // 2] + "\n\x00garbage,not,numbers\n")
+    assert results.read_text() == good and variant_a.read_text() == good_a  # 'a' recomputed exactly
+    # a truncated, garbled file: that variant again, no traceback
+    variant_a.write_text(good_a[: len(good_a) // 2] + "\n\x00garbage,not,numbers\n")
     again = robopid_run(path, "--out", out, "--resume")
     assert again.returncode == 0 and "Traceback" not in again.stderr, again.stderr
     assert "cannot be read" in again.stderr or "does not match" in again.stderr

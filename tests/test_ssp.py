@@ -264,7 +264,7 @@ def test_fmpy_container_fmu_agrees_with_our_gauss_seidel(fig6_ssp, tmp_path):
 
 
 def test_cli_run_ssp_writes_results(fig6_ssp, tmp_path):
-    from robopid.cosim import read_results_csv
+    from robopid.results import read_results_csv
 
     proc = _cli("run", str(fig6_ssp), "--out", str(tmp_path / "out"), "--no-progress")
     assert proc.returncode == 0, proc.stderr

@@ -85,7 +85,7 @@ def test_tutorial_claims_hold(tutorial_run):
     """Nominal: (λs/4+1)/(λs+1)⁴ within 1 % of each step (revolute and prismatic); Pinocchio = ours."""
     from scipy import signal
 
-    from robopid.cosim import read_results_csv
+    from robopid.results import read_results_csv
 
     work, _ = tutorial_run
     runs = read_results_csv(work / "results" / "scara_step" / "results.csv")

@@ -52,7 +52,7 @@ def test_any_name_becomes_one_safe_folder_name(name):
 
 
 def test_a_scenario_name_cannot_choose_where_results_go(tmp_path, monkeypatch):
-    """``name = "../../x"``: the default output folder is results/x, inside the working folder."""
+    """``name = "../../x"``: the default output folder is results/<file name>, inside the working folder."""
     import robopid.cli.run as scenario_module
 
     text = FIG6.read_text()
@@ -63,7 +63,7 @@ def test_a_scenario_name_cannot_choose_where_results_go(tmp_path, monkeypatch):
     seen = []
 
     class Report:
-        metrics, failures, figures, results_csv, exit_code = [], {}, [], None, 0
+        metrics, failures, figures, results_csv, exit_code, unstable = [], {}, [], None, 0, {}
         summary_md = "summary.md"
 
     monkeypatch.setattr(scenario_module, "run_scenario", lambda sc, out, **kw: seen.append(Path(out)) or Report())
@@ -71,7 +71,7 @@ def test_a_scenario_name_cannot_choose_where_results_go(tmp_path, monkeypatch):
     from robopid.cli import main
 
     assert main(["run", "evil.toml"]) == 0
-    assert seen == [Path("results") / "x"]
+    assert seen == [Path("results") / "evil"]  # named after the scenario file, never after its name
 
 
 # ----------------------------------------------------------------------------- archive rules

@@ -19,7 +19,7 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["RunInterrupted", "interruptible", "check", "pending", "EXIT_STATUS"]
+__all__ = ["RunInterrupted", "interruptible", "check", "clear", "pending", "EXIT_STATUS"]
 
 #: Exit status of a run ended by a signal (128 + the signal number, as shells report it).
 EXIT_STATUS = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -58,6 +58,11 @@ def pending() -> int | None:
 def deferred_active() -> bool:
     """True while a deferred :func:`interruptible` is installed (the master then calls check)."""
     return _state["deferred"]
+
+
+def clear() -> None:
+    """Forget a noted signal (after the caller has acted on it, e.g. stopped its children)."""
+    _state["pending"] = None
 
 
 def check() -> None:

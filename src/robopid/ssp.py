@@ -767,8 +767,9 @@ def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: b
     Path
         The ``results.csv`` written (column ``variant`` = the bound variant's label).
     """
-    from robopid.cosim import simulate, write_results_csv
+    from robopid.cosim import simulate
     from robopid.cosim.errors import CosimError
+    from robopid.results import write_results_csv
     from robopid.untrusted import safe_path_component
 
     ssp = read_ssp(path, allow_external_sources=allow_external_sources)

@@ -33,9 +33,14 @@ def configure_run_parser(parser) -> None:
     """Declare the options of ``robopid run`` on an argparse parser."""
     parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (docs/scenario-format.md)")
     parser.add_argument("--out", metavar="DIR", default=None,
-                        help="output directory (default: results/<scenario name>)")
+                        help="output directory (default: results/<scenario file name without .toml>)")
     parser.add_argument("--resume", action="store_true",
-                        help="keep the variants already in DIR/results.csv and run only the others")
+                        help="keep the variants a previous run of this scenario completed in DIR and run only the others")
+    parser.add_argument("--workers", type=int, metavar="N", default=None,
+                        help="variants run at the same time, each in its own process (default: the number of "
+                             "cores); results are byte-identical whatever N")
+    parser.add_argument("--force", action="store_true",
+                        help="write into DIR even when it holds another scenario file's results")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     parser.add_argument("--max-memory-mb", type=float, metavar="MB", default=None,
                         help="largest memory one run may allocate before its first step (default: half the "
@@ -75,13 +80,19 @@ def run_from_args(args) -> int:
         print(f"robopid run: {exc}", file=sys.stderr)
         return 2
     try:
+        if args.workers is not None and args.workers < 1:
+            print(f"robopid run: --workers {args.workers}; expected an integer >= 1", file=sys.stderr)
+            return 2
         scenario = load_scenario(args.scenario)
-        # the name comes from the file: one safe folder name under results/, never a path
-        out = Path(args.out) if args.out else Path("results") / safe_path_component(scenario.name, "scenario")
+        # named after the scenario *file* (two files never share a default folder by their names);
+        # one safe folder name under results/, never a path
+        out = Path(args.out) if args.out else Path("results") / safe_path_component(
+            Path(args.scenario).name.removesuffix(".toml"), "scenario")
         # SIGINT and SIGTERM end the run the same way: raised here at once (the FMUs run in the
         # variant processes, which stop between two steps and hand over their rows)
         with interrupts.interruptible():
-            report = run_scenario(scenario, out, progress=args.progress, resume=args.resume)
+            report = run_scenario(scenario, out, progress=args.progress, resume=args.resume, workers=args.workers,
+                                  force=args.force)
     except ScenarioError as exc:
         print(f"robopid run: {exc}", file=sys.stderr)
         return 2
@@ -96,6 +107,8 @@ def run_from_args(args) -> int:
         print(format_metrics_markdown(report.metrics), end="")
     for label, message in report.failures.items():
         print(f"robopid run: variant {label!r} failed: {message}", file=sys.stderr)
+    for label, why in report.unstable.items():
+        print(f"robopid run: variant {label!r} is UNSTABLE: {why}", file=sys.stderr)
     print(f"wrote {report.summary_md}" + (f", {report.results_csv}" if report.results_csv else "")
           + "".join(f", {p}" for p in report.figures))
     return report.exit_code

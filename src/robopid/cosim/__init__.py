@@ -9,7 +9,7 @@
         stimuli={"controller.q_ref[1]": Step(0.1, 0.0, 1.0)},
     )
     results = simulate(system, Experiment(0.0, 5.0, 1e-3, CouplingScheme.GAUSS_SEIDEL))
-    write_results_csv("results.csv", {"nominal": results})
+    robopid.results.write_results_csv("results.csv", {"nominal": results})   # the results file
 
 Parts: :mod:`.fmu` (one FMU file / instance), :mod:`.connections` (checks),
 :mod:`.algorithm` (coupling scheme, ordering, stepping — the semantics are documented there),
@@ -42,8 +42,6 @@ from robopid.cosim.master import (
 from robopid.cosim.recorders import (
     Recorder,
     Results,
-    read_results_csv,
-    write_results_csv,
 )
 from robopid.cosim.stimuli import (
     Constant,
@@ -88,7 +86,5 @@ __all__ = [
     "feedthrough_order",
     "load_fmu",
     "check_fmu",
-    "read_results_csv",
     "simulate",
-    "write_results_csv",
 ]

@@ -41,3 +41,140 @@ def tuning_lines(resolved: ResolvedScenario) -> list[str]:
     return lines
 
 
+
+
+# ----------------------------------------------------------------------------- checks before a run
+
+#: The signals of a robot-PID scenario, by the FMU contract (docs/architecture.md).
+SIGNAL = "plant.q"
+TORQUE = "controller.tau"
+REFERENCE_INPUT = "q_ref"
+
+
+def _controller_lambdas(resolved: ResolvedScenario) -> dict:
+    """{variant label: (component, λ in s)} for every variant whose controller sets ``lambda``."""
+    found = {}
+    for label, comps in resolved.parameters.items():
+        for name, values in comps.items():
+            if "lambda" in values and _is_number(values["lambda"]):
+                found[label] = (name, float(values["lambda"]))
+    return found
+
+
+def sampled_loop_instability(resolved: ResolvedScenario) -> dict:
+    """{variant label: why}: the variants whose loop, sampled at the controller's communication
+    step, is unstable by the analysis (Ms = inf, robopid.control.analysis.max_sensitivity)."""
+    import math
+
+    from robopid.control.analysis import max_sensitivity
+    from robopid.control.tuning import lambda_tuning
+
+    scenario = resolved.scenario
+    unstable = {}
+    for label, (component, lam) in _controller_lambdas(resolved).items():
+        multiple = scenario.components[component].step_multiple if component in scenario.components else 1
+        h = scenario.experiment.step * multiple
+        try:
+            ms = max_sensitivity(lambda_tuning(lam), h)
+        except RobopidError:
+            continue
+        if not math.isfinite(ms):
+            unstable[label] = (f"λ = {lam:g} s sampled at h = {h:g} s: the sampled loop is unstable by the analysis "
+                               f"(Ms = ∞; it needs λ ≳ {_stable_lambda(h):.3g} s at this step)")
+    return unstable
+
+
+def _stable_lambda(h: float) -> float:
+    """The smallest λ on a log grid whose loop sampled at h is stable (for the hint)."""
+    import math
+
+    from robopid.control.analysis import max_sensitivity
+    from robopid.control.tuning import lambda_tuning
+
+    lam = h
+    while lam < 1e3 * h:
+        if math.isfinite(max_sensitivity(lambda_tuning(lam), h)):
+            return lam
+        lam *= 1.1
+    return lam
+
+
+def preflight(resolved: ResolvedScenario) -> list[str]:
+    """Warnings before a run: a sampled loop the analysis says is unstable, a λ longer than the
+    whole experiment (the response cannot settle within it)."""
+    scenario = resolved.scenario
+    length = scenario.experiment.stop - scenario.experiment.start
+    warnings = [f"variant {label!r}: {why}; expect a diverging response"
+                for label, why in sampled_loop_instability(resolved).items()]
+    for label, (_, lam) in _controller_lambdas(resolved).items():
+        if lam > length:
+            warnings.append(f"variant {label!r}: λ = {lam:g} s is longer than the whole experiment ({length:g} s): "
+                            f"the closed loop (4 poles at -1/λ) cannot settle within it")
+    return warnings
+
+
+# ----------------------------------------------------------------------------- after a run
+
+
+def signal_units(resolved: ResolvedScenario, signal: str) -> dict:
+    """{joint index: unit} of ``component.base[i]`` as the FMU declares it ("" when it declares none)."""
+    component, _, base = signal.partition(".")
+    variables = resolved.variables.get(component, {})
+    units = {}
+    for name, info in variables.items():
+        if name.startswith(base + "[") and name.endswith("]") and name[len(base) + 1:-1].isdigit():
+            units[int(name[len(base) + 1:-1])] = info.unit
+    return units
+
+
+def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
+    """Metrics rows, figures, problems and unstable variants of the completed variants
+    ``[(label, Results)]`` (in the scenario's order).
+
+    Returns (rows, figure paths, {"metrics: ...": message}, {label: why unstable}).
+    """
+    import numpy as np
+
+    from robopid.metrics import MetricsError, metrics_table
+    from robopid.plots import plot_joint_responses, plot_torques
+    from robopid.results import columns_of
+
+    scenario = resolved.scenario
+    spec = scenario.metrics
+    rows: list = []
+    paths: list = []
+    problems: dict = {}
+    by_analysis = sampled_loop_instability(resolved)
+    unstable = {label: why for label, why in by_analysis.items() if any(label == lab for lab, _ in ordered)}
+    for label, results in ordered:
+        if not np.all(np.isfinite(results.values)) and label not in unstable:
+            unstable[label] = "the recorded signals are not finite (the response diverged)"
+    has_torque = any(n.startswith(spec.torque + "[") for n in ordered[0][1].names)
+    if spec.reference is not None:
+        for label, results in ordered:
+            try:
+                rows += metrics_table(columns_of([(label, results)]), spec.reference, joints=spec.joints,
+                                      disturbance_time=spec.disturbance_time, signal=spec.signal,
+                                      torque=spec.torque if has_torque else None, tolerance=spec.tolerance)
+            except MetricsError as exc:
+                problems[f"metrics: {label}"] = str(exc)
+    if not figures:  # an interrupted run leaves quickly
+        return rows, paths, problems, unstable
+    columns = columns_of(ordered)
+    options = scenario.figures
+    title = options.title or scenario.name
+    try:
+        if options.responses:
+            path = out_dir / "responses.png"
+            plot_joint_responses(columns, path, joints=spec.joints, reference=spec.reference,
+                                 disturbance_time=spec.disturbance_time, title=title, prefix=spec.signal,
+                                 dpi=options.dpi)
+            paths.append(path)
+        if options.torques and has_torque:
+            path = out_dir / "torques.png"
+            plot_torques(columns, path, joints=spec.joints, disturbance_time=spec.disturbance_time, title=title,
+                         prefix=spec.torque, dpi=options.dpi)
+            paths.append(path)
+    except MetricsError as exc:
+        problems["metrics: figures"] = str(exc)
+    return rows, paths, problems, unstable

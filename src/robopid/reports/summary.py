@@ -9,20 +9,6 @@ from robopid.profiles.robot_pid import tuning_lines as _tuning_lines
 from robopid.scenario.resolve import ResolvedScenario
 
 
-def _columns(runs) -> dict:
-    """``[(label, Results)]`` -> results.csv-like columns ``variant``, ``time``, names."""
-    import numpy as np
-
-    names = runs[0][1].names
-    cols: dict = {"variant": np.concatenate([np.full(len(r.time), lab, dtype=object) for lab, r in runs]).astype(str),
-                  "time": np.concatenate([r.time for _, r in runs])}
-    for n in names:
-        cols[n] = np.concatenate([r[n] for _, r in runs])
-    return cols
-
-
-
-
 def _partial_labels(path: Path) -> set:
     """Variant labels present in a partial.csv (empty when unreadable)."""
     import csv
@@ -34,8 +20,11 @@ def _partial_labels(path: Path) -> set:
         return set()
 
 
-def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path, resumed=(),
-             interrupted: str | None = None, partial_csv: Path | None = None, interrupted_by: str = "SIGINT") -> str:
+def summary_markdown(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path, resumed=(),
+                     interrupted: str | None = None, partial_csv: Path | None = None, interrupted_by: str = "SIGINT",
+                     *, interrupted_variants=(), unstable=None, warnings=()) -> str:
+    """summary.md of a run: ``rows`` metrics rows, ``failures`` {label: message}, ``completed``
+    labels, ``figures`` paths, ``unstable`` {label: why}, ``warnings`` of the checks before the run."""
     from robopid.markdown import md_code, md_line
     from robopid.metrics import format_metrics_markdown
 
@@ -58,20 +47,26 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
     if resumed:
         lines += [f"Resumed (`--resume`): {len(resumed)} variant(s) kept from the previous run, not re-run: "
                   + ", ".join(md_code(lab) for lab in resumed), ""]
+    unstable = dict(unstable or {})
+    stopped = tuple(interrupted_variants) or ((interrupted,) if interrupted is not None else ())
+    if warnings:
+        lines += ["**Warnings** (checks before the run):", ""] + [f"- {md_line(w)}" for w in warnings] + [""]
     if interrupted is not None:
         missing = [v.label for v in sc.variants if v.label not in completed and v.label not in failures]
-        lines += [f"**INTERRUPTED** ({interrupted_by}) during variant {md_code(interrupted)}: results.csv holds the "
-                  f"completed variants only"
-                  + (f"; the rows of {md_code(interrupted)} recorded before the signal are in `partial.csv`"
-                     if partial_csv is not None and interrupted in _partial_labels(partial_csv) else "")
+        kept = [lab for lab in stopped if partial_csv is not None and lab in _partial_labels(partial_csv)]
+        lines += [f"**INTERRUPTED** ({interrupted_by}) during variant{'s' if len(stopped) > 1 else ''} "
+                  f"{', '.join(md_code(lab) for lab in stopped)}: "
+                  f"results.csv holds the completed variants only"
+                  + (f"; the rows of {', '.join(md_code(lab) for lab in kept)} recorded before the signal are in "
+                     "`partial.csv`" if kept else "")
                   + ". Missing: " + ", ".join(md_code(lab) for lab in missing)
                   + "; run again with `--resume` to finish.", ""]
     for v in sc.variants:
         if v.label in resumed:
             status = "completed (previous run, resumed)"
         elif v.label in completed:
-            status = "completed"
-        elif v.label == interrupted:
+            status = "completed" + (f" — **UNSTABLE**: {md_line(unstable[v.label])}" if v.label in unstable else "")
+        elif v.label in stopped:
             status = f"**INTERRUPTED** ({interrupted_by}; its partial rows are not in results.csv)"
         elif interrupted is not None and v.label not in failures:
             status = "not run (interrupted)"
@@ -80,6 +75,9 @@ def _summary(resolved: ResolvedScenario, rows, failures, completed, figures, out
         ov = ", ".join([f"{k} FMU = {f.name}" for k, f in v.fmus.items()]
                        + [f"{k} = {val!r}" for k, val in v.overrides.items()]) or "no overrides"
         lines.append(f"- {md_code(v.label)}: {md_line(ov)} — {status}")
+    if unstable:
+        lines += ["", "## Stability", "", "**UNSTABLE** variants (their metrics describe a diverging response):", ""]
+        lines += [f"- {md_code(lab)}: {md_line(why)}" for lab, why in unstable.items()]
     tuning = _tuning_lines(resolved)
     if tuning:
         lines += ["", "## Controller tuning (eq 25), Ms (eq 27), Mn (eq 26)", ""] + tuning

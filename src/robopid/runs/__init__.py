@@ -2,9 +2,15 @@
 child process, on a pool of processes), the store (the output folder: results files, the resume
 stamp) and the runner (:func:`run_scenario`). See docs/architecture.md."""
 
-from .executors import VariantFailed
+from .executors import VariantFailed, default_workers, run_variants
 from .jobs import build_system, system_from_job, variant_job
-from .runner import EXIT_INTERRUPTED, EXIT_TERMINATED, RunReport, run_scenario
+from .runner import (
+           EXIT_INTERRUPTED,
+           EXIT_TERMINATED,
+           EXIT_UNSTABLE,
+           RunReport,
+           run_scenario,
+)
 
-__all__ = ["run_scenario", "RunReport", "EXIT_INTERRUPTED", "EXIT_TERMINATED", "VariantFailed", "build_system",
+__all__ = ["run_scenario", "RunReport", "EXIT_INTERRUPTED", "EXIT_TERMINATED", "EXIT_UNSTABLE", "VariantFailed", "build_system", "default_workers", "run_variants",
            "variant_job", "system_from_job"]

@@ -1,17 +1,15 @@
-"""run_scenario: every variant of a scenario through the executors, results into the store,
-metrics, figures and the summary."""
+"""run_scenario: every variant of a scenario through the executors, each completed variant into
+the store at once, then metrics, figures and the summary."""
 
 from __future__ import annotations
 
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from robopid.files import write_text_atomic
-from robopid.reports.summary import _columns, _summary
 from robopid.scenario import (
-    FiguresSpec,
     Problem,
     Scenario,
     ScenarioError,
@@ -20,9 +18,19 @@ from robopid.scenario import (
 )
 from robopid.scenario.model import _frozen
 
-from .executors import VariantFailed, _simulate_isolated
-from .jobs import system_from_job, variant_job
-from .store import STAMP_NAME, _resume_from, _variant_digest
+from .executors import Outcome, default_workers, run_variants
+from .jobs import variant_job
+from .store import RunStore
+
+__all__ = ["run_scenario", "RunReport", "EXIT_INTERRUPTED", "EXIT_TERMINATED", "EXIT_UNSTABLE"]
+
+#: exit code of ``robopid run`` after Ctrl-C / SIGINT (the shell convention 128 + SIGINT)
+EXIT_INTERRUPTED = 130
+#: exit code of ``robopid run`` after SIGTERM (128 + 15)
+EXIT_TERMINATED = 143
+#: exit code of ``robopid run`` when every variant ran but one is unstable: the sampled-loop
+#: analysis says so (Ms = inf at the communication step) or its response diverged
+EXIT_UNSTABLE = 3
 
 
 @dataclass(frozen=True)
@@ -30,7 +38,8 @@ class RunReport:
     """What `run_scenario` wrote and found.
 
     ``failures`` maps a failed variant's label to its error message; ``metrics`` holds
-    `robopid.metrics.MetricsRow` for the variants that completed.
+    `robopid.metrics.MetricsRow` for the variants that completed; ``unstable`` maps a variant's
+    label to why it is unstable; ``warnings`` are the checks' warnings (also in summary.md).
     """
 
     out_dir: Path
@@ -44,24 +53,23 @@ class RunReport:
     interrupted: str | None = None
     partial_csv: Path | None = None
     interrupted_by: str = "SIGINT"  #: "SIGINT" or "SIGTERM" when ``interrupted``
+    interrupted_variants: tuple[str, ...] = ()
+    unstable: Mapping[str, str] = field(default_factory=lambda: _frozen({}))
+    warnings: tuple[str, ...] = ()
 
     @property
     def exit_code(self) -> int:
-        """0 when every variant completed, 1 when one failed, 130 / 143 after SIGINT / SIGTERM."""
+        """0 all completed; 1 a variant failed; 3 all ran but one is unstable; 130 / 143 after
+        SIGINT / SIGTERM."""
         if self.interrupted is not None:
             return EXIT_TERMINATED if self.interrupted_by == "SIGTERM" else EXIT_INTERRUPTED
-        return 1 if self.failures else 0
+        if any(not k.startswith("metrics:") for k in self.failures):
+            return 1
+        return EXIT_UNSTABLE if self.unstable else 0
 
 
-#: exit code of ``robopid run`` after Ctrl-C / SIGINT (the shell convention 128 + SIGINT)
-EXIT_INTERRUPTED = 130
-#: exit code of ``robopid run`` after SIGTERM (128 + 15)
-EXIT_TERMINATED = 143
-
-
-
-
-def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False, isolate: bool = True) -> RunReport:
+def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False, isolate: bool = True,
+                 workers: int | None = None, force: bool = False) -> RunReport:
     """Run every variant of a scenario and write ``results.csv``, ``summary.md`` and figures.
 
     Parameters
@@ -69,40 +77,45 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
     scenario : Scenario or str or Path
         A parsed scenario or the path of a scenario file.
     out_dir : str or Path
-        Output directory (created).
+        Output directory (created). It belongs to the scenario file that first wrote it: a
+        folder holding another scenario file's results is refused unless ``force``.
     progress : bool
-        Show tqdm progress bars (variants, and steps of the running variant) on stderr.
+        Show tqdm progress bars on stderr (variants; with one worker on a terminal, steps too).
     resume : bool
-        Keep the variants already in ``out_dir/results.csv`` from a previous run of the
-        *same* scenario file (checked by its SHA-256) and run only the others; each kept variant
-        is named on stderr ("already completed ... skipped"), in ``summary.md`` and in
-        ``RunReport.resumed``.
+        Keep the variants completed by a previous run of the *same* scenario file content
+        (checked by its SHA-256 and each variant's checksum) and run only the others; each kept
+        variant is named on stderr, in ``summary.md`` and in ``RunReport.resumed``.
     isolate : bool
         Simulate each variant in its own Python process (default): an FMU that crashes or
         cannot be instantiated twice in one process cannot affect the other variants.
+    workers : int, optional
+        Variants run at the same time (isolated runs only); default: the number of cores.
+        Results are byte-identical whatever the number.
+    force : bool
+        Write into a folder that holds another scenario file's results.
 
     Returns
     -------
     RunReport
-        Paths written, metrics rows and failures.  A variant that fails does not stop the
-        others: they complete and are written, the failure is listed in ``summary.md`` and
-        ``RunReport.exit_code`` is 1; rows an FMU recorded before its error go to ``partial.csv``.
-        KeyboardInterrupt (Ctrl-C, SIGINT) during a variant stops the run: the completed variants
-        stay in ``results.csv`` (the interrupted one's rows are dropped), ``summary.md`` says so,
-        ``RunReport.interrupted`` names the variant and ``exit_code`` is 130.
-        ``results.csv``, ``partial.csv`` and ``summary.md`` are written atomically (temporary file
-        in the same directory, then ``os.replace``).
+        Paths written, metrics rows, failures and unstable variants. A variant that fails does
+        not stop the others: they complete and are written, the failure is listed in
+        ``summary.md`` and ``exit_code`` is 1; rows recorded before an error go to ``partial.csv``.
+        SIGINT / SIGTERM stop the run: the completed variants stay (``results.csv``,
+        ``variants/``), the running ones' rows go to ``partial.csv``, ``summary.md`` says so and
+        ``exit_code`` is 130 / 143. Every file is written atomically.
 
     Raises
     ------
     ScenarioError
-        Before anything runs, for any problem of the scenario or its FMUs.
+        Before anything runs, for any problem of the scenario, its FMUs or the output folder.
     """
     from robopid.files import FolderInUse, folder_lock
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     resolved = resolve_scenario(scenario, require_binaries=True)
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
+        raise ScenarioError([Problem(str(scenario.path), "", f"workers = {workers!r}; expected an integer >= 1")])
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
@@ -110,171 +123,143 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
     except FolderInUse as exc:
         raise ScenarioError([Problem(str(scenario.path), "", str(exc))]) from None
     try:
-        return _run_scenario_in(scenario, resolved, out_dir, progress, resume, isolate)
+        store = RunStore(out_dir, scenario)
+        store.check_owner(force)
+        return _run(resolved, store, progress, resume, isolate, workers or default_workers())
     finally:
         lock.__exit__(None, None, None)
 
 
-def _run_scenario_in(scenario, resolved, out_dir: Path, progress: bool, resume: bool, isolate: bool) -> RunReport:
-    """run_scenario's work, with the output folder's lock held."""
-    import hashlib
-    import json
+@dataclass
+class _Progress:
+    """The variants bar (and, with one worker on a terminal, a bar of the running variant's steps)."""
 
-    from robopid.cosim.recorders import write_results_csv
-    from robopid.metrics import MetricsError, metrics_table
+    name: str
+    total: int
+    done: int
+    enabled: bool
+    per_step: bool
 
-    results_path = out_dir / "results.csv"
-    stamp_path = out_dir / STAMP_NAME
-    try:
-        digest = hashlib.sha256(scenario.path.read_bytes()).hexdigest()
-    except OSError:
-        digest = ""
-    done = _resume_from(out_dir, results_path, stamp_path, digest, scenario) if resume else {}
-    digests: dict = {}
-    # the stamp names the scenario that results.csv comes from: written right after results.csv
-    # (a run whose variants all fail leaves an older results.csv and its own stamp alone)
-    labels = [v.label for v in scenario.variants]
-    failures: dict[str, str] = {}
-    runs: dict = {lab: done[lab] for lab in labels if lab in done}
-    resumed = tuple(runs)
-    for lab in resumed:
-        print(f"robopid run: variant {lab!r} already completed in {results_path} (--resume): skipped",
-              file=sys.stderr, flush=True)
-    partials: dict = {}
-    interrupted: str | None = None
-    interrupted_by = "SIGINT"
+    def __post_init__(self):
+        self.bar = None
+        self.step_bar = None
+        self.running: list[str] = []
+        if self.enabled:
+            from tqdm import tqdm
 
-    bar = None
-    if progress:
+            self.bar = tqdm(total=self.total, desc=self.name, unit="variant", initial=self.done)
+
+    def started(self, label: str) -> None:
+        self.running.append(label)
+        if self.bar is not None:
+            self.bar.set_postfix_str(", ".join(self.running))
+
+    def steps(self, label: str):
+        if not (self.enabled and self.per_step and sys.stderr.isatty()):
+            return None
         from tqdm import tqdm
 
-        bar = tqdm(total=len(labels), desc=scenario.name, unit="variant", initial=len(runs))
+        self.step_bar = tqdm(total=1, desc=f"  {label}", unit="step", leave=False)
+
+        def callback(k, n, bar=self.step_bar):
+            bar.total = n
+            bar.update(k - bar.n)
+        return callback
+
+    def ended(self, label: str) -> None:
+        if label in self.running:
+            self.running.remove(label)
+        if self.step_bar is not None:
+            self.step_bar.close()
+            self.step_bar = None
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(", ".join(self.running))
+
+    def close(self) -> None:
+        for bar in (self.step_bar, self.bar):
+            if bar is not None:
+                bar.close()
+
+
+def _run(resolved, store: RunStore, progress: bool, resume: bool, isolate: bool, workers: int) -> RunReport:
+    """run_scenario's work, with the output folder's lock held."""
+    from robopid.profiles import robot_pid
+
+    scenario = resolved.scenario
+    labels = [v.label for v in scenario.variants]
+    index = {label: k for k, label in enumerate(labels, start=1)}
+    runs: dict = store.kept_for_resume() if resume else {}
+    store.start(resume)
+    resumed = tuple(label for label in labels if label in runs)
+    for label in resumed:
+        print(f"robopid run: variant {label!r} already completed in {store.out_dir} (--resume): skipped",
+              file=sys.stderr, flush=True)
+    warnings = robot_pid.preflight(resolved)
+    for line in warnings:
+        print(f"robopid run: warning: {line}", file=sys.stderr, flush=True)
+    failures: dict[str, str] = {}
+    partials: dict = {}
+    interrupted: list[str] = []
+    interrupted_by = "SIGINT"
+    todo = [label for label in labels if label not in runs]
+    bars = _Progress(scenario.name, len(labels), len(resumed), progress, per_step=workers == 1 or not isolate)
+
+    def on_outcome(outcome: Outcome) -> None:
+        if outcome.status == "done":
+            runs[outcome.label] = outcome.results
+            store.save_variant(index[outcome.label], outcome.label, outcome.results)
+        elif outcome.status == "failed":
+            failures[outcome.label] = outcome.message
+        else:
+            interrupted.append(outcome.label)
+        if outcome.partial is not None and len(outcome.partial):
+            partials[outcome.label] = outcome.partial
+        bars.ended(outcome.label)
+
     try:
-        for label in labels:
-            if label in runs:
-                continue
-            if bar is not None:
-                bar.set_postfix_str(label)
-            step_bar = None
-            callback = None
-            if progress:
-                from tqdm import tqdm
-
-                step_bar = tqdm(total=1, desc=f"  {label}", unit="step", leave=False,
-                                disable=not sys.stderr.isatty())  # per-step bar only on a terminal
-
-                def callback(k, n, _b=step_bar):
-                    _b.total = n
-                    _b.update(k - _b.n)
-            try:
-                job = variant_job(resolved, label)
-                if isolate:
-                    runs[label] = _simulate_isolated(job, callback)
-                else:
-                    from robopid import interrupts
-                    from robopid.cosim.master import simulate
-
-                    system, experiment = system_from_job(job)
-                    # the FMUs run in this process: a signal is noted and raised between two steps,
-                    # never inside an FMU call (it would come back as fmi2Fatal)
-                    with interrupts.interruptible(deferred=True):
-                        runs[label] = simulate(system, experiment, record=job["record"],
-                                               record_every=job["record_every"], progress=callback)
-            except KeyboardInterrupt as exc:  # SIGINT/SIGTERM: keep what is complete; its rows -> partial.csv
-                interrupted = label
-                interrupted_by = getattr(exc, "signal_name", "SIGINT")
-                partial = getattr(exc, "partial_results", None)
-                if partial is not None and len(partial):
-                    partials[label] = partial
-                break
-            except Exception as exc:  # a failing variant must not lose the others
-                time_s = getattr(exc, "time_s", None)
-                where = f" at t = {time_s:.6g} s" if time_s is not None else ""
-                kind = exc.kind if isinstance(exc, VariantFailed) else type(exc).__name__
-                message = str(exc).split(": ", 1)[1] if isinstance(exc, VariantFailed) else str(exc)
-                failures[label] = f"{kind}{where}: {message}"
-                partial = getattr(exc, "partial_results", None)
-                if partial is not None and len(partial):
-                    partials[label] = partial
-            finally:
-                if step_bar is not None:
-                    step_bar.close()
-            if bar is not None:
-                bar.update(1)
-            ordered = [(lab, runs[lab]) for lab in labels if lab in runs]
-            if ordered and label in runs:
-                write_results_csv(results_path, ordered)
-                for lab, r in ordered:  # each variant's checksum once, when it completed (or was kept)
-                    if lab not in digests:
-                        digests[lab] = _variant_digest(lab, r)
-                write_text_atomic(stamp_path, json.dumps(
-                    {"scenario_sha256": digest, "variants": {lab: digests[lab] for lab, _ in ordered}},
-                    indent=1) + "\n")
+        run_variants([variant_job(resolved, label) for label in todo], on_outcome, workers=workers,
+                     isolate=isolate, on_start=bars.started, progress_for=bars.steps)
+    except KeyboardInterrupt as exc:  # SIGINT/SIGTERM: keep what is complete; the running ones' rows -> partial.csv
+        interrupted_by = getattr(exc, "signal_name", "SIGINT")
+        if not interrupted:
+            interrupted.append(next((label for label in todo if label not in runs and label not in failures),
+                                    todo[-1] if todo else ""))
     finally:
-        if bar is not None:
-            bar.close()
-    if interrupted is not None:
-        print(f"robopid run: interrupted ({interrupted_by}) during variant {interrupted!r}; results.csv holds "
-              f"the {len(runs)} completed variant(s)" + (f", partial.csv the rows of {interrupted!r} so far"
-                                                        if interrupted in partials else "")
+        bars.close()
+    interrupted.sort(key=lambda label: index.get(label, 0))
+    if interrupted:
+        which = ", ".join(repr(label) for label in interrupted)
+        print(f"robopid run: interrupted ({interrupted_by}) during variant{'s' if len(interrupted) > 1 else ''} "
+              f"{which}; results.csv holds the {len(runs)} completed variant(s)"
+              + (", partial.csv the rows recorded so far" if any(label in partials for label in interrupted) else "")
               + "; continue with --resume", file=sys.stderr, flush=True)
-    partial_path = out_dir / "partial.csv"
-    if partials:
-        names = next(iter(partials.values())).names
-        write_results_csv(partial_path, [(lab, r) for lab, r in partials.items() if r.names == names])
-    elif partial_path.exists():
-        partial_path.unlink()  # stale: from a previous run
+    ordered = [(label, runs[label]) for label in labels if label in runs]
+    results_path = store.write_results(ordered)
+    partial_path = store.write_partial({label: partials[label] for label in labels if label in partials})
+    return _report(resolved, store, ordered, failures, resumed, interrupted, interrupted_by, partial_path,
+                   results_path, warnings)
 
-    ordered = [(lab, runs[lab]) for lab in labels if lab in runs]
-    rows: list = []
-    figures: list[Path] = []
-    m = scenario.metrics
+
+def _report(resolved, store, ordered, failures, resumed, interrupted, interrupted_by, partial_path, results_path,
+            warnings) -> RunReport:
+    """Metrics, figures and summary.md of the completed variants; the RunReport."""
+    from robopid.profiles import robot_pid
+    from robopid.reports.summary import summary_markdown
+
+    rows, figures, unstable = [], [], {}
     if ordered:
-        cols = _columns(ordered)
-        if m.reference is not None:
-            for lab, res in ordered:
-                try:
-                    rows += metrics_table(_columns([(lab, res)]), m.reference, joints=m.joints,
-                                          disturbance_time=m.disturbance_time, signal=m.signal,
-                                          torque=m.torque if any(n.startswith(m.torque + "[") for n in res.names)
-                                          else None, tolerance=m.tolerance)
-                except MetricsError as exc:
-                    failures[f"metrics: {lab}"] = str(exc)
-        from robopid.plots import plot_joint_responses, plot_torques
-
-        fig = scenario.figures
-        title = fig.title or scenario.name
-        if interrupted is not None:  # Ctrl-C: leave quickly, no figures
-            fig = FiguresSpec(responses=False, torques=False)
-        try:
-            if fig.responses:
-                p = out_dir / "responses.png"
-                plot_joint_responses(cols, p, joints=m.joints, reference=m.reference,
-                                     disturbance_time=m.disturbance_time, title=title, prefix=m.signal, dpi=fig.dpi)
-                figures.append(p)
-            if fig.torques and any(n.startswith(m.torque + "[") for n in ordered[0][1].names):
-                p = out_dir / "torques.png"
-                plot_torques(cols, p, joints=m.joints, disturbance_time=m.disturbance_time, title=title,
-                             prefix=m.torque, dpi=fig.dpi)
-                figures.append(p)
-        except MetricsError as exc:
-            failures["metrics: figures"] = str(exc)
-    summary = out_dir / "summary.md"
-    write_text_atomic(summary, _summary(resolved, rows, failures, [lab for lab, _ in ordered], figures, out_dir,
-                                         resumed, interrupted, partial_path if partials else None,
-                                         interrupted_by))
+        rows, figures, problems, unstable = robot_pid.analyse(resolved, ordered, store.out_dir,
+                                                             figures=not interrupted)
+        failures.update(problems)
+    summary = store.out_dir / "summary.md"
+    interrupted_label = interrupted[0] if interrupted else None
+    write_text_atomic(summary, summary_markdown(
+        resolved, rows, failures, [label for label, _ in ordered], figures, store.out_dir, resumed,
+        interrupted_label, partial_path, interrupted_by, interrupted_variants=tuple(interrupted), unstable=unstable,
+        warnings=warnings))
     return RunReport(
-        out_dir=out_dir,
-        results_csv=results_path if ordered else None,
-        summary_md=summary,
-        figures=tuple(figures),
-        metrics=tuple(rows),
-        completed=tuple(lab for lab, _ in ordered),
-        failures=_frozen(failures),
-        resumed=resumed,
-        interrupted=interrupted,
-        partial_csv=partial_path if partials else None,
-        interrupted_by=interrupted_by,
-    )
-
-
+        out_dir=store.out_dir, results_csv=results_path, summary_md=summary, figures=tuple(figures),
+        metrics=tuple(rows), completed=tuple(label for label, _ in ordered), failures=_frozen(failures),
+        resumed=resumed, interrupted=interrupted_label, partial_csv=partial_path, interrupted_by=interrupted_by,
+        interrupted_variants=tuple(interrupted), unstable=_frozen(unstable), warnings=tuple(warnings))

@@ -1,57 +1,168 @@
-"""The output folder of a run: results files written atomically, the stamp that --resume checks."""
+"""The output folder of a scenario run (:class:`RunStore`).
+
+What it holds, and when each file is written:
+
+* ``variants/NNN-<label>.csv``: one variant's rows (``variant, time, ...`` as results.csv), written
+  atomically the moment the variant completes: a run never rewrites what it has already written;
+* ``.robopid-run.json``, the manifest: the scenario file and its SHA-256, and per completed variant
+  its file, row count and the SHA-256 of its rows (what ``--resume`` checks); rewritten atomically
+  after each variant;
+* ``results.csv``: every completed variant in the scenario's order, written once when the run
+  ends (also after an interruption or a failure), from the variants in memory;
+* ``partial.csv``: the rows of variants that failed or were interrupted, when there are any.
+
+A folder belongs to the scenario file that first wrote it: another scenario file's run is refused
+unless forced (two scenarios never overwrite each other's results silently).
+"""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import sys
 from pathlib import Path
 
+from robopid.files import write_text_atomic
+from robopid.results import format_block, read_results_csv, write_results_csv
 from robopid.scenario.problems import Problem, ScenarioError
+from robopid.untrusted import safe_path_component
 
-#: The run's stamp in its output folder: the scenario's digest, and the row count and SHA-256 of
-#: each completed variant's block of results.csv (checked by --resume).
-STAMP_NAME = ".robopid-run.json"
+__all__ = ["RunStore", "MANIFEST_NAME", "VARIANTS_DIR"]
 
-
-def _variant_digest(label: str, results) -> dict:
-    import hashlib
-
-    from robopid.cosim.recorders import _format_block
-
-    return {"rows": len(results), "sha256": hashlib.sha256(_format_block(str(label), results).encode()).hexdigest()}
+MANIFEST_NAME = ".robopid-run.json"
+MANIFEST_FORMAT = "robopid-run/2"
+VARIANTS_DIR = "variants"
+#: Kept for readers of the first layout (stamp with results.csv blocks only).
+STAMP_NAME = MANIFEST_NAME
 
 
-def _resume_from(out_dir: Path, results_path: Path, stamp_path: Path, digest: str, scenario) -> dict:
-    """The variants of results.csv that --resume may keep: the stamp names this scenario and
-    each block still has its recorded row count and checksum. Anything else is run again, with
-    a message; a corrupted file is never a traceback."""
-    import json
-
-    from robopid.cosim.recorders import read_results_csv
-
-    if not results_path.is_file():
-        return {}
-    try:
-        stamp = json.loads(stamp_path.read_text(encoding="utf-8")) if stamp_path.is_file() else {}
-    except (OSError, ValueError):
-        stamp = {}
-    if not isinstance(stamp, dict) or stamp.get("scenario_sha256") != digest:
-        raise ScenarioError([Problem(str(scenario.path), "", f"cannot resume in {out_dir}: its results.csv "
-                                     "comes from another version of this scenario (or none); run without "
-                                     "--resume")])
-    try:
-        done = read_results_csv(results_path)
-    except (OSError, ValueError, IndexError, StopIteration, UnicodeDecodeError) as exc:
-        print(f"robopid run: {results_path} cannot be read ({type(exc).__name__}: {exc}); running every variant "
-              "again", file=sys.stderr, flush=True)
-        return {}
-    recorded = stamp.get("variants", {})
-    kept = {}
-    for label, results in done.items():
-        if recorded.get(label) == _variant_digest(label, results):
-            kept[label] = results
-        else:
-            print(f"robopid run: variant {label!r} in {results_path} does not match the rows and checksum recorded "
-                  "when it completed (changed or corrupted): running it again", file=sys.stderr, flush=True)
-    return kept
+def variant_digest(label: str, results) -> dict:
+    """Row count and SHA-256 of a variant's rows as results.csv writes them."""
+    return {"rows": len(results), "sha256": hashlib.sha256(format_block(str(label), results).encode()).hexdigest()}
 
 
+class RunStore:
+    """The output folder ``out_dir`` of one run of ``scenario`` (see the module docstring)."""
+
+    def __init__(self, out_dir: Path, scenario):
+        self.out_dir = Path(out_dir)
+        self.scenario = scenario
+        self.results_path = self.out_dir / "results.csv"
+        self.partial_path = self.out_dir / "partial.csv"
+        self.manifest_path = self.out_dir / MANIFEST_NAME
+        try:
+            self.digest = hashlib.sha256(Path(scenario.path).read_bytes()).hexdigest()
+        except OSError:
+            self.digest = ""
+        self.scenario_file = str(Path(scenario.path).resolve())
+        self._previous = self._read_manifest()
+        self._entries: dict = {}
+
+    # -- ownership and resume ------------------------------------------------------------------
+
+    def _read_manifest(self) -> dict:
+        try:
+            manifest = json.loads(self.manifest_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return {}
+        return manifest if isinstance(manifest, dict) else {}
+
+    def _refuse(self, message: str):
+        raise ScenarioError([Problem(str(self.scenario.path), "", message)])
+
+    def check_owner(self, force: bool) -> None:
+        """Refuse to write into a folder that holds another scenario file's results (unless ``force``)."""
+        if force:
+            return
+        owner = self._previous.get("scenario_file")
+        if owner is not None and owner != self.scenario_file:
+            self._refuse(f"{self.out_dir} holds the results of another scenario file ({owner}); choose another "
+                         "folder with --out, or overwrite them with --force")
+        if not self._previous and self.results_path.exists():
+            self._refuse(f"{self.out_dir} already has a results.csv that no robopid run of this scenario wrote; "
+                         "choose another folder with --out, or overwrite it with --force")
+
+    def kept_for_resume(self) -> dict:
+        """The completed variants ``--resume`` may keep: the manifest names this scenario file's
+        current content and each variant's rows still have their count and checksum. Anything
+        else runs again, with a message; a corrupted file is never a traceback."""
+        manifest = self._previous
+        if not manifest and not self.results_path.exists():
+            return {}
+        if manifest.get("scenario_sha256") != self.digest:
+            self._refuse(f"cannot resume in {self.out_dir}: its results come from another version of this "
+                         "scenario (or none); run without --resume")
+        kept = {}
+        recorded = manifest.get("variants", {})
+        old_layout = any("file" not in entry for entry in recorded.values() if isinstance(entry, dict))
+        blocks = self._read(self.results_path) if old_layout else {}
+        for label, entry in recorded.items():
+            if not isinstance(entry, dict):
+                continue
+            if "file" in entry:
+                results = self._read(self.out_dir / entry["file"]).get(label)
+            else:
+                results = blocks.get(label)
+            if results is not None and {k: entry.get(k) for k in ("rows", "sha256")} == variant_digest(label, results):
+                kept[label] = results
+                self._entries[label] = entry
+            else:
+                print(f"robopid run: variant {label!r} in {self.out_dir} does not match the rows and checksum "
+                      "recorded when it completed (changed or corrupted): running it again", file=sys.stderr,
+                      flush=True)
+        return kept
+
+    @staticmethod
+    def _read(path: Path) -> dict:
+        if not path.is_file():
+            return {}
+        try:
+            return read_results_csv(path)
+        except (OSError, ValueError, IndexError, StopIteration, UnicodeDecodeError) as exc:
+            print(f"robopid run: {path} cannot be read ({type(exc).__name__}: {exc}); running its variants again",
+                  file=sys.stderr, flush=True)
+            return {}
+
+    def start(self, resume: bool) -> None:
+        """Without ``resume``: remove the previous run's variant files and partial rows."""
+        if resume:
+            return
+        for entry in self._previous.get("variants", {}).values():
+            if isinstance(entry, dict) and "file" in entry:
+                path = self.out_dir / entry["file"]
+                if path.parent == self.out_dir / VARIANTS_DIR:
+                    path.unlink(missing_ok=True)
+        self.partial_path.unlink(missing_ok=True)
+
+    # -- writing -------------------------------------------------------------------------------
+
+    def save_variant(self, index: int, label: str, results) -> None:
+        """Write a completed variant's rows (``variants/NNN-label.csv``) and record it in the manifest."""
+        folder = self.out_dir / VARIANTS_DIR
+        folder.mkdir(exist_ok=True)
+        name = f"{index:03d}-{safe_path_component(label, 'variant')}.csv"
+        write_results_csv(folder / name, [(label, results)])
+        self._entries[label] = {"file": f"{VARIANTS_DIR}/{name}", **variant_digest(label, results)}
+        self._write_manifest()
+
+    def _write_manifest(self) -> None:
+        order = [v.label for v in self.scenario.variants]
+        write_text_atomic(self.manifest_path, json.dumps({
+            "format": MANIFEST_FORMAT, "scenario_file": self.scenario_file, "scenario_sha256": self.digest,
+            "variants": {label: self._entries[label] for label in order if label in self._entries}}, indent=1) + "\n")
+
+    def write_results(self, ordered) -> Path | None:
+        """results.csv from ``[(label, Results)]`` in the scenario's order (None: nothing completed)."""
+        if not ordered:
+            return None
+        write_results_csv(self.results_path, ordered)
+        return self.results_path
+
+    def write_partial(self, partials: dict) -> Path | None:
+        """partial.csv from ``{label: Results}`` (the ones with the first one's columns), or remove it."""
+        if not partials:
+            self.partial_path.unlink(missing_ok=True)
+            return None
+        names = next(iter(partials.values())).names
+        write_results_csv(self.partial_path, [(label, r) for label, r in partials.items() if r.names == names])
+        return self.partial_path

@@ -211,3 +211,89 @@ def test_metrics_table_accepts_master_results(tmp_path):
     path = write_results_csv(tmp_path / "results.csv", runs)
     assert metrics_table(read_runs(path), reference=[1.0, 2.0]) == direct
     assert metrics_table(read_results_csv(path), reference=[1.0, 2.0]) == direct
+
+
+# --- the step instant: every metric measured from the set-point step ---------------------------------------
+
+def _delayed_first_order(t, t0, tau, pre_bump=0.0):
+    """0 before t0 (with an optional sin² bump of height ``pre_bump`` on [0.1, 0.3] s), then
+    1 - exp(-(t - t0)/tau): the analytic response to a unit step at t0."""
+    y = np.where(t >= t0, 1.0 - np.exp(-np.clip(t - t0, 0.0, None) / tau), 0.0)
+    bump = (t >= 0.1) & (t <= 0.3)
+    return y + np.where(bump, pre_bump * np.sin(np.pi * (t - 0.1) / 0.2) ** 2, 0.0)
+
+
+@pytest.mark.parametrize("t0", [0.5, 0.500037])  # on a sample, and between two samples
+def test_step_metrics_measured_from_the_step_instant(t0):
+    # the trial: tau = 0.445 s, step at 0.5 s; the 2 % settling is tau·ln 50 = 1.74 s after the
+    # step, not 2.24 s after t = 0; a 130 % bump before the step is no overshoot and no rise
+    tau, stop = 0.445, 10.0
+    t = np.linspace(0.0, stop, 200_001)
+    y = _delayed_first_order(t, t0, tau, pre_bump=1.3)
+    m = step_metrics(t, y, y0=0.0, reference=1.0, t_step=t0)
+    assert m.settling_time_s == pytest.approx(tau * math.log(50.0), rel=1e-6)
+    assert m.settling_time_s == pytest.approx(1.74, abs=0.005)
+    assert m.rise_time_s == pytest.approx(tau * math.log(9.0), rel=1e-6)
+    assert m.overshoot_pct == 0.0
+    assert m.iae == pytest.approx(tau * (1.0 - math.exp(-(stop - t0) / tau)), rel=1e-6)
+    assert m.steady_state_error == pytest.approx(0.0, abs=1e-9)
+
+
+def test_step_instant_default_is_the_first_sample():
+    # without t_step the clock starts at t[0]: settling t0 + tau·ln 50 (the trial's 2.24 s)
+    tau, t0 = 0.445, 0.5
+    t = np.linspace(0.0, 10.0, 200_001)
+    m = step_metrics(t, _delayed_first_order(t, t0, tau), y0=0.0, reference=1.0)
+    assert m.settling_time_s == pytest.approx(t0 + tau * math.log(50.0), rel=1e-6)
+
+
+def test_step_instant_never_outside_the_band_is_zero():
+    # t_step between samples, signal inside the band all along: settling 0, not the gap to the next sample
+    t = np.linspace(0.0, 1.0, 11)
+    m = step_metrics(t, np.full(11, 1.0), y0=0.99, reference=1.0, t_step=0.55)
+    assert m.settling_time_s == 0.0
+
+
+def _delayed_table(t0s, taus, stop=10.0):
+    """One variant, joints 1 and 2 stepping at t0s[j-1] with time constants taus[j-1]."""
+    t = np.linspace(0.0, stop, 200_001)
+    cols = {"variant": np.array(["a"] * t.size), "time": t}
+    for j, (t0, tau) in enumerate(zip(t0s, taus), start=1):
+        cols[f"plant.q[{j}]"] = _delayed_first_order(t, t0, tau, pre_bump=1.3)
+    return cols
+
+
+@pytest.mark.parametrize("step_time", ["mapping", "sequence"])
+def test_metrics_table_step_time_per_joint(step_time):
+    t0s, taus = (0.5, 1.25), (0.445, 0.2)
+    results = _delayed_table(t0s, taus)
+    given = {1: t0s[0], 2: t0s[1]} if step_time == "mapping" else list(t0s)
+    rows = metrics_table(results, reference=1.0, y0=0.0, torque=None, step_time_s=given)
+    assert [r.joint for r in rows] == [1, 2]
+    for r, t0, tau in zip(rows, t0s, taus):
+        assert r.metrics.settling_time_s == pytest.approx(tau * math.log(50.0), rel=1e-6)
+        assert r.metrics.rise_time_s == pytest.approx(tau * math.log(9.0), rel=1e-6)
+        assert r.metrics.overshoot_pct == 0.0
+        assert r.metrics.iae == pytest.approx(tau * (1.0 - math.exp(-(10.0 - t0) / tau)), rel=1e-6)
+
+
+def test_metrics_table_step_time_scalar_and_default():
+    t0, tau = 0.5, 0.445
+    results = _delayed_table((t0, t0), (tau, tau))
+    (r1, _) = metrics_table(results, reference=1.0, y0=0.0, torque=None, step_time_s=t0)
+    assert r1.metrics.settling_time_s == pytest.approx(tau * math.log(50.0), rel=1e-6)
+    (d1, _) = metrics_table(results, reference=1.0, y0=0.0, torque=None)  # default: from t = 0
+    assert d1.metrics.settling_time_s == pytest.approx(t0 + tau * math.log(50.0), rel=1e-6)
+    # a joint the mapping leaves out keeps the default
+    _, d2 = metrics_table(results, reference=1.0, y0=0.0, torque=None, step_time_s={1: t0})
+    assert d2.metrics.settling_time_s == pytest.approx(t0 + tau * math.log(50.0), rel=1e-6)
+
+
+def test_metrics_table_bad_step_time_is_named():
+    results = _delayed_table((0.5, 0.5), (0.445, 0.445))
+    with pytest.raises(MetricsError, match=r"variant 'a', joint 2: t_step = 12 s outside"):
+        metrics_table(results, reference=1.0, torque=None, step_time_s=[0.5, 12.0])
+    with pytest.raises(MetricsError, match=r"step_time_s\[1\] = 'soon' is not a number"):
+        metrics_table(results, reference=1.0, torque=None, step_time_s={1: "soon"})
+    with pytest.raises(MetricsError, match="step_time_s has 3 values"):
+        metrics_table(results, reference=1.0, torque=None, step_time_s=[0.5, 0.5, 0.5])

@@ -1,18 +1,22 @@
 """Step-response and load-disturbance metrics of recorded signals (pure numpy, no FMI).
 
 Definitions (all times in s, measured from the step instant ``t_step``, default ``t[0]``;
-``step = r - y0``; the *band* is ``tolerance * |step|``, 2 % by default):
+samples before ``t_step`` are ignored, and a ``t_step`` between two samples starts the
+window with the linearly interpolated value at ``t_step``; ``step = r - y0``; the *band* is
+``tolerance * |step|``, 2 % by default):
 
 overshoot_pct
     ``100 * max(0, max((y - y0) / step) - 1)`` over the reference window
-    ``[t_step, t_d)`` (the whole signal when there is no disturbance).
+    ``[t_step, t_d)`` (``[t_step, t[-1]]`` when there is no disturbance).
 rise_time_s
     time from the first crossing of 10 % to the first crossing of 90 % of the step
-    (linear interpolation between samples); ``inf`` when 90 % is never reached.
+    after ``t_step`` (linear interpolation between samples); ``inf`` when 90 % is never
+    reached.
 settling_time_s
-    the instant the error ``r - y`` enters the band for the last time within the
-    reference window (interpolated), i.e. the last time it leaves ``±band`` going
-    backwards; ``0`` when it never leaves, ``inf`` when still outside at the window end.
+    time from ``t_step`` to the instant the error ``r - y`` enters the band for the last
+    time within the reference window (interpolated), i.e. the last time it leaves
+    ``±band`` going backwards; ``0`` when it never leaves, ``inf`` when still outside at
+    the window end.
 steady_state_error
     ``r - mean(y)`` over the last ``ss_fraction`` (5 %) of the reference window
     (the window ends at ``t_d`` when there is a disturbance, at ``t[-1]`` otherwise).
@@ -39,7 +43,7 @@ import csv
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -163,7 +167,8 @@ def step_metrics(
     tau : array_like, shape (N,), optional
         Torque signal (N·m) for ``peak_torque``.
     t_step : float, optional
-        Instant of the reference step, s; default ``t[0]``.
+        Instant of the reference step, s, in ``[t[0], t[-1])``; default ``t[0]``. Every
+        metric is measured from it (samples before it are ignored).
     tolerance : float
         Relative half-width of the settling/recovery band (0.02 = 2 % of the step).
     ss_fraction : float
@@ -183,11 +188,13 @@ def step_metrics(
         raise MetricsError(f"ss_fraction must be in (0, 1], got {ss_fraction!r}")
     t_step = float(t[0]) if t_step is None else float(t_step)
     if not t[0] <= t_step < t[-1]:
-        raise MetricsError(f"t_step = {t_step:.16g} s outside the signal's time range [{t[0]:.16g}, {t[-1]:.16g}] s")
-    active = t >= t_step
-    ta, ya = t[active], y[active]
+        raise MetricsError(f"t_step = {t_step:.16g} s outside the signal's time range [{t[0]:.16g}, {t[-1]:.16g}) s")
+    # the window starts exactly at t_step: its value interpolated when between two samples
+    active = t > t_step
+    ta = np.concatenate(([t_step], t[active]))
+    ya = np.concatenate(([np.interp(t_step, t, y)], y[active]))
     if y0 is None:
-        y0 = float(np.interp(t_step, t, y))
+        y0 = float(ya[0])
     r = float(reference)
     step = r - float(y0)
 
@@ -217,7 +224,7 @@ def step_metrics(
     iae = _trapezoid(np.abs(r - ya), ta)
     if tau is not None:
         _, tau_arr = _check_signal(t, tau, "tau")
-        peak_torque = float(np.max(np.abs(tau_arr[active])))
+        peak_torque = float(max(abs(np.interp(t_step, t, tau_arr)), np.max(np.abs(tau_arr[active]))))
     else:
         peak_torque = math.nan
 
@@ -310,8 +317,15 @@ def split_variants(results: Mapping[str, Sequence]) -> list[tuple[str, dict[str,
     for lab in order:
         mask = labels == lab
         cols = {k: np.asarray(v)[mask].astype(np.float64) for k, v in results.items() if k != "variant"}
-        out.append((lab, cols))
+        out.append((str(lab), cols))
     return out
+
+
+def _number(value, name: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise MetricsError(f"{name} = {value!r} is not a number") from None
 
 
 def per_joint(value, joints: Sequence[int], name: str) -> dict[int, float | None]:
@@ -319,13 +333,13 @@ def per_joint(value, joints: Sequence[int], name: str) -> dict[int, float | None
     if value is None:
         return {j: None for j in joints}
     if np.isscalar(value):
-        return {j: float(value) for j in joints}
+        return {j: _number(value, name) for j in joints}
     if isinstance(value, Mapping):
-        return {j: (None if value.get(j) is None else float(value[j])) for j in joints}
+        return {j: (None if value.get(j) is None else _number(value[j], f"{name}[{j}]")) for j in joints}
     arr = list(value)
     if len(arr) != len(joints):
         raise MetricsError(f"{name} has {len(arr)} values, expected one per joint ({len(joints)}: {list(joints)})")
-    return {j: float(v) for j, v in zip(joints, arr)}
+    return {j: None if v is None else _number(v, f"{name}[{j}]") for j, v in zip(joints, arr)}
 
 
 def metrics_table(
@@ -337,6 +351,8 @@ def metrics_table(
     torque: str | None = "controller.tau",
     y0=None,
     tolerance: float = 0.02,
+    *,
+    step_time_s=None,
 ) -> list[MetricsRow]:
     """Metrics per variant × joint of a results table.
 
@@ -356,6 +372,10 @@ def metrics_table(
         Initial values; default each variant's first sample.
     tolerance : float
         Relative band for settling and recovery (0.02 = 2 %).
+    step_time_s : float or sequence of float (one per joint) or mapping joint -> float, optional
+        Instant of each joint's set-point step, s (``t_step`` of `step_metrics`): rise,
+        settling, overshoot, IAE and peak torque are measured from it. Default (``None``, or a
+        joint the mapping does not name): each variant's first sample.
 
     Returns
     -------
@@ -370,6 +390,7 @@ def metrics_table(
     joints = [int(j) for j in joints]
     refs = per_joint(reference, joints, "reference")
     starts = per_joint(y0, joints, "y0")
+    step_times = per_joint(step_time_s, joints, "step_time_s")
     rows = []
     for label, cols in variants:
         for j in joints:
@@ -379,15 +400,19 @@ def metrics_table(
             if refs[j] is None:
                 raise MetricsError(f"no reference value for joint {j}")
             tau_col = None if torque is None else cols.get(f"{torque}[{j}]")
-            m = step_metrics(
-                cols["time"],
-                cols[name],
-                y0=starts[j],
-                reference=refs[j],
-                disturbance_time=disturbance_time,
-                tau=tau_col,
-                tolerance=tolerance,
-            )
+            try:
+                m = step_metrics(
+                    cols["time"],
+                    cols[name],
+                    y0=starts[j],
+                    reference=refs[j],
+                    disturbance_time=disturbance_time,
+                    tau=tau_col,
+                    t_step=step_times[j],
+                    tolerance=tolerance,
+                )
+            except MetricsError as exc:
+                raise MetricsError(f"variant {label!r}, joint {j}: {exc}") from None
             rows.append(MetricsRow(variant=label, joint=j, reference=refs[j], metrics=m))
     return rows
 
@@ -416,15 +441,14 @@ def format_metrics_markdown(rows: Sequence[MetricsRow], joint_symbol: str = "q")
     """Render metrics rows as a GitHub-flavoured markdown table (one line per variant × joint)."""
     from robopid.markdown import md_cell
 
-    names = [f.name for f in fields(StepMetrics)]
+    names = list(_HEADERS)
     head = "| variant | joint | " + " | ".join(md_cell(_HEADERS[n]) for n in names) + " |"
     sep = "|" + "---|" * (len(names) + 2)
     lines = [head, sep]
     for row in rows:
         vals = asdict(row.metrics)
-        lines.append(
-            f"| {md_cell(row.variant)} | {joint_symbol}{row.joint} | " + " | ".join(_fmt(vals[n]) for n in names) + " |"
-        )
+        cells = [_fmt(vals[n]) for n in names]
+        lines.append(f"| {md_cell(row.variant)} | {joint_symbol}{row.joint} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

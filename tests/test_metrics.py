@@ -236,7 +236,7 @@ def test_step_metrics_measured_from_the_step_instant(t0):
     assert m.rise_time_s == pytest.approx(tau * math.log(9.0), rel=1e-6)
     assert m.overshoot_pct == 0.0
     assert m.iae == pytest.approx(tau * (1.0 - math.exp(-(stop - t0) / tau)), rel=1e-6)
-    assert m.steady_state_error == pytest.approx(0.0, abs=1e-9)
+    assert m.settled and m.steady_state_error == pytest.approx(0.0, abs=1e-9)
 
 
 def test_step_instant_default_is_the_first_sample():
@@ -251,7 +251,7 @@ def test_step_instant_never_outside_the_band_is_zero():
     # t_step between samples, signal inside the band all along: settling 0, not the gap to the next sample
     t = np.linspace(0.0, 1.0, 11)
     m = step_metrics(t, np.full(11, 1.0), y0=0.99, reference=1.0, t_step=0.55)
-    assert m.settling_time_s == 0.0
+    assert m.settling_time_s == 0.0 and m.settled
 
 
 def _delayed_table(t0s, taus, stop=10.0):
@@ -297,3 +297,45 @@ def test_metrics_table_bad_step_time_is_named():
         metrics_table(results, reference=1.0, torque=None, step_time_s={1: "soon"})
     with pytest.raises(MetricsError, match="step_time_s has 3 values"):
         metrics_table(results, reference=1.0, torque=None, step_time_s=[0.5, 0.5, 0.5])
+
+
+# --- not settled: no steady-state error ----------------------------------------------------------------------
+
+def test_not_settled_has_no_steady_state_error():
+    # y = 1 - e^{-t}, r = 1, on [0, 2] s: the error e^{-2} = 0.135 is still outside the 2 % band
+    t = np.linspace(0.0, 2.0, 20_001)
+    m = step_metrics(t, 1.0 - np.exp(-t), y0=0.0, reference=1.0)
+    assert m.settling_time_s == math.inf
+    assert m.settled is False
+    assert math.isnan(m.steady_state_error)
+    # the same response on [0, 10] s settles (at ln 50 s); its steady-state error is the mean of
+    # e^{-t} over the last 5 % of the window: (e^{-9.5} - e^{-10}) / 0.5
+    t = np.linspace(0.0, 10.0, 100_001)
+    m = step_metrics(t, 1.0 - np.exp(-t), y0=0.0, reference=1.0)
+    assert m.settled is True
+    assert m.steady_state_error == pytest.approx((math.exp(-9.5) - math.exp(-10.0)) / 0.5, rel=1e-3)
+
+
+def test_not_settled_before_a_disturbance_keeps_the_disturbance_metrics():
+    # still 13.5 % away when the disturbance starts at t = 2 s; the disturbance peak stays measured
+    t = np.linspace(0.0, 4.0, 40_001)
+    y = 1.0 - np.exp(-t) + np.where(t >= 2.0, 0.5 * (t - 2.0), 0.0)
+    m = step_metrics(t, y, y0=0.0, reference=1.0, disturbance_time=2.0)
+    assert not m.settled and math.isnan(m.steady_state_error)
+    assert math.isfinite(m.disturbance_peak)
+
+
+def test_markdown_says_not_settled():
+    # variant "slow": y = 1 - e^{-t}, 0..2 s (90 % at ln 10 = 2.3 s: rise not reached either);
+    # variant "fast": y = 1 - e^{-t/0.1}: settled, settling 0.1·ln 50 = 0.3912 s
+    t = np.linspace(0.0, 2.0, 20_001)
+    results = {"variant": np.array(["slow"] * t.size + ["fast"] * t.size), "time": np.concatenate([t, t]),
+               "plant.q[1]": np.concatenate([1.0 - np.exp(-t), 1.0 - np.exp(-t / 0.1)])}
+    rows = metrics_table(results, reference=1.0, torque=None)
+    md = format_metrics_markdown(rows).splitlines()
+    iae_slow = 1.0 - math.exp(-2.0)  # ∫ e^{-t} dt over [0, 2]
+    assert md[2] == f"| slow | q1 | 0 | not reached | not settled | not settled | {iae_slow:.4g} | – | – | – |"
+    cells = [c.strip() for c in md[3].split("|")[1:-1]]
+    assert cells[:3] == ["fast", "q1", "0"]
+    assert cells[3] == f"{0.1 * math.log(9.0):.4g}" and cells[4] == f"{0.1 * math.log(50.0):.4g}"
+    assert "not settled" not in md[3]

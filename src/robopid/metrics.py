@@ -17,9 +17,13 @@ settling_time_s
     time within the reference window (interpolated), i.e. the last time it leaves
     ``±band`` going backwards; ``0`` when it never leaves, ``inf`` when still outside at
     the window end.
+settled
+    ``False`` when the settling time is ``inf`` (outside the band at the end of the
+    reference window), ``True`` otherwise -- also for a zero step, which has no band.
 steady_state_error
     ``r - mean(y)`` over the last ``ss_fraction`` (5 %) of the reference window
-    (the window ends at ``t_d`` when there is a disturbance, at ``t[-1]`` otherwise).
+    (the window ends at ``t_d`` when there is a disturbance, at ``t[-1]`` otherwise);
+    NaN when not ``settled`` (the mean of a signal still moving is no steady value).
 disturbance_peak
     the signed deviation ``y - y_pre`` of largest magnitude for ``t >= t_d``, where
     ``y_pre`` is the pre-disturbance steady value (the mean used for the
@@ -35,6 +39,10 @@ peak_torque
 
 Metrics that need a non-zero step (overshoot, rise, settling, recovery) are NaN when
 ``step == 0``.
+
+Markdown table (:func:`format_metrics_markdown`): NaN prints ``–``; a joint that is not
+``settled`` prints ``not settled`` in both its settling and its steady-state-error cell; an
+``inf`` rise or recovery time prints ``not reached``.
 """
 
 from __future__ import annotations
@@ -69,7 +77,12 @@ class MetricsError(RobopidError, ValueError):
 
 @dataclass(frozen=True)
 class StepMetrics:
-    """Metrics of one joint's step response (see the module docstring for definitions)."""
+    """Metrics of one joint's step response (see the module docstring for definitions).
+
+    Times in s; ``steady_state_error``, ``disturbance_peak`` in the signal's unit (rad, or m
+    for a prismatic joint); ``iae`` in unit·s; ``peak_torque`` in N·m (N); ``settled``:
+    within the band at the end of the reference window (``steady_state_error`` is NaN if not).
+    """
 
     overshoot_pct: float
     rise_time_s: float
@@ -79,6 +92,7 @@ class StepMetrics:
     disturbance_peak: float
     recovery_time_s: float
     peak_torque: float
+    settled: bool
 
 
 @dataclass(frozen=True)
@@ -219,7 +233,6 @@ def step_metrics(
     if not np.any(ss_mask):
         ss_mask[-1] = True
     y_pre = float(np.mean(yw[ss_mask]))
-    sse = r - y_pre
 
     iae = _trapezoid(np.abs(r - ya), ta)
     if tau is not None:
@@ -241,6 +254,8 @@ def step_metrics(
         rise = t90 - t10 if math.isfinite(t90) else math.inf
         entry = _last_entry(tw, np.abs(r - yw), band)
         settling = entry - t_step if math.isfinite(entry) else math.inf
+    settled = not math.isinf(settling)
+    sse = r - y_pre if settled else nan
 
     if t_d is None:
         dist_peak = recovery = nan
@@ -264,6 +279,7 @@ def step_metrics(
         disturbance_peak=dist_peak,
         recovery_time_s=recovery,
         peak_torque=peak_torque,
+        settled=settled,
     )
 
 
@@ -429,6 +445,9 @@ _HEADERS = {
 }
 
 
+NOT_SETTLED = "not settled"
+
+
 def _fmt(x: float) -> str:
     if math.isnan(x):
         return "–"
@@ -438,7 +457,10 @@ def _fmt(x: float) -> str:
 
 
 def format_metrics_markdown(rows: Sequence[MetricsRow], joint_symbol: str = "q") -> str:
-    """Render metrics rows as a GitHub-flavoured markdown table (one line per variant × joint)."""
+    """Render metrics rows as a GitHub-flavoured markdown table (one line per variant × joint).
+
+    A joint that is not settled shows ``not settled`` in its settling and ss-error cells.
+    """
     from robopid.markdown import md_cell
 
     names = list(_HEADERS)
@@ -447,7 +469,8 @@ def format_metrics_markdown(rows: Sequence[MetricsRow], joint_symbol: str = "q")
     lines = [head, sep]
     for row in rows:
         vals = asdict(row.metrics)
-        cells = [_fmt(vals[n]) for n in names]
+        cells = [NOT_SETTLED if n in ("settling_time_s", "steady_state_error") and not row.metrics.settled
+                 else _fmt(vals[n]) for n in names]
         lines.append(f"| {md_cell(row.variant)} | {joint_symbol}{row.joint} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from robopid.metrics import MetricsError
+from robopid.metrics import MetricsError, format_metrics_markdown, metrics_table
 from robopid.plots import plot_joint_responses, plot_torques
 
 LABELS = ["nominal", "+10%", "+20%", "+30%"]
@@ -69,3 +69,62 @@ def test_missing_column_is_named(tmp_path):
         plot_joint_responses(_results(), tmp_path / "x.png", joints=[5])
     with pytest.raises(MetricsError, match="one per joint"):
         plot_joint_responses(_results(), tmp_path / "x.png", reference=[1.0, 1.0])
+
+
+# --- units per joint ---------------------------------------------------------------------------------------------
+
+def _revolute_and_prismatic(samples=2001):
+    """Joint 1 revolute (rad, N·m), joint 3 prismatic (m, N): first-order steps to 1 rad and
+    0.2 m (τ = 0.5 s and 0.25 s) over 10 s, torques 2·e^{-t} N·m and 5·e^{-t} N."""
+    t = np.linspace(0.0, 10.0, samples)
+    return {"variant": np.array(["a"] * samples), "time": t,
+            "plant.q[1]": 1.0 - np.exp(-t / 0.5), "plant.q[3]": 0.2 * (1.0 - np.exp(-t / 0.25)),
+            "controller.tau[1]": 2.0 * np.exp(-t), "controller.tau[3]": 5.0 * np.exp(-t)}
+
+
+def test_axis_labels_carry_the_units_of_each_joint():
+    results = _revolute_and_prismatic()
+    fig = plot_joint_responses(results, None, units={1: "rad", 3: "m"})
+    assert [ax.yaxis.label.get_text() for ax in fig.axes] == ["$q_{1}$ (rad)", "$q_{3}$ (m)"]
+    fig = plot_torques(results, None, torque_units={1: "N.m", 3: "N"})
+    assert [ax.yaxis.label.get_text() for ax in fig.axes] == [r"$\tau_{1}$ (N.m)", r"$\tau_{3}$ (N)"]
+    fig.canvas.draw()  # the mathtext labels render (q₃, τ₃)
+    # a joint the mapping does not name keeps the default unit
+    fig = plot_joint_responses(results, None, units={3: "m"})
+    assert fig.axes[0].get_ylabel() == "$q_{1}$ (rad)"
+    fig = plot_torques(results, None)
+    assert [ax.get_ylabel() for ax in fig.axes] == [r"$\tau_{1}$ (N·m)", r"$\tau_{3}$ (N·m)"]
+
+
+def test_out_png_none_builds_without_saving(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fig = plot_joint_responses(_revolute_and_prismatic(), None)
+    assert len(fig.axes) == 2 and list(tmp_path.iterdir()) == []
+
+
+def test_bad_units_are_named():
+    results = _revolute_and_prismatic()
+    with pytest.raises(MetricsError, match=r"units: key '3' is not a joint index"):
+        plot_joint_responses(results, None, units={"3": "m"})
+    with pytest.raises(MetricsError, match=r"units\[3\] = '': expected a unit string"):
+        plot_joint_responses(results, None, units={3: ""})
+    with pytest.raises(MetricsError, match="units must be a mapping"):
+        plot_joint_responses(results, None, units=["rad", "m"])
+    with pytest.raises(MetricsError, match=r"torque_units\[3\] = 5"):
+        format_metrics_markdown(metrics_table(results, reference=[1.0, 0.2]), torque_units={3: 5})
+
+
+def test_markdown_table_cells_carry_the_units():
+    results = _revolute_and_prismatic(samples=200_001)
+    rows = metrics_table(results, reference=[1.0, 0.2])
+    md = format_metrics_markdown(rows, units={1: "rad", 3: "m"}, torque_units={1: "N.m", 3: "N"}).splitlines()
+    cells = {row.split("|")[2].strip(): [c.strip() for c in row.split("|")[1:-1]] for row in md[2:]}
+    # IAE of a·(1 - e^{-t/τ}) toward a over [0, 10] s: a·τ·(1 - e^{-10/τ}); peak torque at t = 0
+    assert cells["q1"][6] == f"{0.5 * (1 - np.exp(-20.0)):.4g} rad·s"
+    assert cells["q3"][6] == f"{0.2 * 0.25 * (1 - np.exp(-40.0)):.4g} m·s"
+    assert cells["q1"][9] == "2 N.m" and cells["q3"][9] == "5 N"
+    assert cells["q3"][5].endswith(" m") and cells["q1"][5].endswith(" rad")  # ss error
+    assert cells["q3"][4] == f"{0.25 * np.log(50.0):.4g}"  # settling: a time, no unit
+    # without units the table stays as before: bare numbers
+    plain = format_metrics_markdown(rows).splitlines()
+    assert plain[3].split("|")[7].strip() == f"{0.2 * 0.25 * (1 - np.exp(-40.0)):.4g}"

@@ -42,7 +42,10 @@ Metrics that need a non-zero step (overshoot, rise, settling, recovery) are NaN 
 
 Markdown table (:func:`format_metrics_markdown`): NaN prints ``–``; a joint that is not
 ``settled`` prints ``not settled`` in both its settling and its steady-state-error cell; an
-``inf`` rise or recovery time prints ``not reached``.
+``inf`` rise or recovery time prints ``not reached``. Values are in the signal's unit (rad
+by default; ``units=`` per joint, e.g. m for a prismatic joint), IAE in unit·s, the peak
+torque in N·m (``torque_units=`` per joint, e.g. N); with either mapping given, each cell
+carries its unit.
 """
 
 from __future__ import annotations
@@ -358,6 +361,29 @@ def per_joint(value, joints: Sequence[int], name: str) -> dict[int, float | None
     return {j: None if v is None else _number(v, f"{name}[{j}]") for j, v in zip(joints, arr)}
 
 
+#: Unit of a joint's signal and of its torque when no ``units`` / ``torque_units`` are given.
+DEFAULT_UNIT, DEFAULT_TORQUE_UNIT = "rad", "N·m"
+
+
+def per_joint_unit(units, joints: Sequence[int], default: str, name: str) -> dict[int, str]:
+    """``{joint: unit}`` for ``joints`` from a ``{joint index: unit string}`` mapping (or None).
+
+    Joints the mapping does not name get ``default``; keys that are no joint index (an int
+    >= 1) and values that are no non-empty string raise :class:`MetricsError` naming them.
+    """
+    if units is None:
+        return {j: default for j in joints}
+    if not isinstance(units, Mapping):
+        raise MetricsError(f"{name} must be a mapping joint index -> unit, e.g. {{1: 'rad', 3: 'm'}}; "
+                           f"got {units!r}")
+    for key, unit in units.items():
+        if isinstance(key, bool) or not isinstance(key, (int, np.integer)) or key < 1:
+            raise MetricsError(f"{name}: key {key!r} is not a joint index (an int >= 1)")
+        if not isinstance(unit, str) or not unit.strip():
+            raise MetricsError(f"{name}[{key}] = {unit!r}: expected a unit string such as 'rad' or 'm'")
+    return {j: units.get(j, default) for j in joints}
+
+
 def metrics_table(
     results: Mapping[str, Sequence],
     reference,
@@ -448,29 +474,57 @@ _HEADERS = {
 NOT_SETTLED = "not settled"
 
 
-def _fmt(x: float) -> str:
+def _fmt(x: float, unit: str | None = None) -> str:
     if math.isnan(x):
         return "–"
     if math.isinf(x):
         return "not reached"
-    return f"{x:.4g}"
+    return f"{x:.4g}" if unit is None else f"{x:.4g} {unit}"
 
 
-def format_metrics_markdown(rows: Sequence[MetricsRow], joint_symbol: str = "q") -> str:
+def format_metrics_markdown(rows: Sequence[MetricsRow], joint_symbol: str = "q", *, units=None,
+                            torque_units=None) -> str:
     """Render metrics rows as a GitHub-flavoured markdown table (one line per variant × joint).
 
+    Parameters
+    ----------
+    rows : sequence of MetricsRow
+    joint_symbol : str
+        Prefix of the joint cell (``q`` → ``q3``).
+    units : mapping joint index (int, 1-based) -> str, optional
+        Unit of each joint's signal, e.g. ``{1: "rad", 3: "m"}``; joints not named: rad.
+    torque_units : mapping joint index -> str, optional
+        Unit of each joint's torque (generalised force), e.g. ``{1: "N.m", 3: "N"}``;
+        joints not named: N·m.
+
+    With ``units`` or ``torque_units`` given, each cell in a physical unit shows it after the
+    number (ss error and disturbance peak in the unit, IAE in unit·s, peak torque in the
+    torque unit); without either, the table is unit-free as before (rad, rad·s, N·m implied).
     A joint that is not settled shows ``not settled`` in its settling and ss-error cells.
     """
     from robopid.markdown import md_cell
 
     names = list(_HEADERS)
+    joints = sorted({row.joint for row in rows})
+    with_units = units is not None or torque_units is not None
+    unit_of = per_joint_unit(units, joints, DEFAULT_UNIT, "units")
+    torque_unit_of = per_joint_unit(torque_units, joints, DEFAULT_TORQUE_UNIT, "torque_units")
     head = "| variant | joint | " + " | ".join(md_cell(_HEADERS[n]) for n in names) + " |"
     sep = "|" + "---|" * (len(names) + 2)
     lines = [head, sep]
     for row in rows:
         vals = asdict(row.metrics)
-        cells = [NOT_SETTLED if n in ("settling_time_s", "steady_state_error") and not row.metrics.settled
-                 else _fmt(vals[n]) for n in names]
+        cell_unit = dict.fromkeys(names)
+        if with_units:
+            u = unit_of[row.joint]
+            cell_unit.update(steady_state_error=u, disturbance_peak=u, iae=f"{u}·s",
+                             peak_torque=torque_unit_of[row.joint])
+        cells = []
+        for n in names:
+            if n in ("settling_time_s", "steady_state_error") and not row.metrics.settled:
+                cells.append(NOT_SETTLED)
+            else:
+                cells.append(md_cell(_fmt(vals[n], cell_unit[n])))
         lines.append(f"| {md_cell(row.variant)} | {joint_symbol}{row.joint} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -13,7 +13,15 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from robopid.metrics import MetricsError, joint_columns, per_joint as _per_joint, split_variants
+from robopid.metrics import (
+    DEFAULT_TORQUE_UNIT,
+    DEFAULT_UNIT,
+    MetricsError,
+    joint_columns,
+    per_joint as _per_joint,
+    per_joint_unit,
+    split_variants,
+)
 
 __all__ = ["plot_joint_responses", "plot_torques", "plot_signals"]
 
@@ -29,6 +37,8 @@ def plot_signals(
     disturbance_time: float | None = None,
     title: str | None = None,
     dpi: int = 120,
+    *,
+    units: Mapping[int, str] | None = None,
 ) -> Figure:
     """Plot ``f"{prefix}[i]"`` of every variant vs time, one subplot per joint, and save a PNG.
 
@@ -36,10 +46,13 @@ def plot_signals(
     ----------
     results : mapping of column name to array, shape (N,) each
         Columns ``variant``, ``time`` (s) and ``f"{prefix}[i]"``.
-    out_png : path
-        Output file (parent directories are created).
+    out_png : path or None
+        Output file (parent directories are created); ``None``: build the figure only.
     prefix, symbol, unit : str
         Column prefix (``"plant.q"``), the y-label symbol (``"q"``), the unit (``"rad"``).
+    units : mapping joint index (int, 1-based) -> str, optional
+        Unit per joint where it differs from ``unit``, e.g. ``{3: "m"}`` for a prismatic
+        joint 3 (y label ``$q_{3}$ (m)``).
     joints : sequence of int, optional
         1-based joint indices; default every index with a column.
     reference : float or sequence (one per joint) or mapping, optional
@@ -52,7 +65,8 @@ def plot_signals(
     Returns
     -------
     matplotlib.figure.Figure
-        The figure (axes ``fig.axes[k]`` for joint ``joints[k]``); already saved.
+        The figure (axes ``fig.axes[k]`` for joint ``joints[k]``); already saved unless
+        ``out_png`` is None.
     """
     variants = split_variants(results)
     if joints is None:
@@ -61,6 +75,7 @@ def plot_signals(
             raise MetricsError(f"results table has no column {prefix}[i]")
     joints = [int(j) for j in joints]
     refs = _per_joint(reference, joints, "reference")
+    unit_of = per_joint_unit(units, joints, unit, "units")
     n = len(joints)
     fig = Figure(figsize=(7.0, 1.0 + 2.2 * n), layout="constrained")
     FigureCanvasAgg(fig)
@@ -87,16 +102,17 @@ def plot_signals(
                 fontsize="x-small",
                 color="0.3",
             )
-        ax.set_ylabel(f"${symbol}_{{{j}}}$ ({unit})")
+        ax.set_ylabel(f"${symbol}_{{{j}}}$ ({unit_of[j]})")
         ax.grid(True, alpha=0.3)
         ax.set_xlim(t_min, t_max)
         ax.legend(loc="best", fontsize="small")
     axes[-1].set_xlabel("time (s)")
     if title:
         fig.suptitle(title)
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=dpi)
+    if out_png is not None:
+        out_png = Path(out_png)
+        out_png.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out_png, dpi=dpi)
     return fig
 
 
@@ -109,9 +125,16 @@ def plot_joint_responses(
     title: str | None = None,
     prefix: str = "plant.q",
     dpi: int = 120,
+    *,
+    units: Mapping[int, str] | None = None,
 ) -> Figure:
-    """Joint angles q_i (rad) of every variant vs time (s), the paper's Fig 5/6 layout; see `plot_signals`."""
-    return plot_signals(results, out_png, prefix, "q", "rad", joints, reference, disturbance_time, title, dpi)
+    """Joint positions q_i of every variant vs time (s), the paper's Fig 5/6 layout; see `plot_signals`.
+
+    ``units``: ``{joint index: unit}``, e.g. ``{3: "m"}`` for a prismatic joint 3; joints not
+    named: rad.
+    """
+    return plot_signals(results, out_png, prefix, "q", DEFAULT_UNIT, joints, reference, disturbance_time, title,
+                        dpi, units=units)
 
 
 def plot_torques(
@@ -122,6 +145,13 @@ def plot_torques(
     title: str | None = None,
     prefix: str = "controller.tau",
     dpi: int = 120,
+    *,
+    torque_units: Mapping[int, str] | None = None,
 ) -> Figure:
-    """Controller torques tau_i (N·m) of every variant vs time (s), one subplot per joint; see `plot_signals`."""
-    return plot_signals(results, out_png, prefix, r"\tau", "N·m", joints, None, disturbance_time, title, dpi)
+    """Controller torques tau_i of every variant vs time (s), one subplot per joint; see `plot_signals`.
+
+    ``torque_units``: ``{joint index: unit}``, e.g. ``{3: "N"}`` for the force of a prismatic
+    joint 3; joints not named: N·m.
+    """
+    return plot_signals(results, out_png, prefix, r"\tau", DEFAULT_TORQUE_UNIT, joints, None, disturbance_time,
+                        title, dpi, units=torque_units)

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from matplotlib import image as mpimg
+from matplotlib.legend import Legend
 
 from robopid.metrics import MetricsError, format_metrics_markdown, metrics_table
-from robopid.plots import plot_joint_responses, plot_torques
+from robopid.plots import plot_joint_responses, plot_signals, plot_torques
 
 LABELS = ["nominal", "+10%", "+20%", "+30%"]
 
@@ -40,9 +41,9 @@ def test_joint_responses_layout(tmp_path):
         assert ref.get_linestyle() == "--" and list(ref.get_ydata()) == [1.0, 1.0]
         dist = ax.get_lines()[-1]
         assert list(dist.get_xdata()) == [10.0, 10.0]
-        legend = ax.get_legend()
-        assert [tx.get_text() for tx in legend.get_texts()] == LABELS + ["reference", "disturbance"]
     assert fig.axes[-1].get_xlabel() == "time (s)"
+    (legend,) = fig.legends
+    assert [tx.get_text() for tx in legend.get_texts()] == LABELS + ["reference", "disturbance"]
     assert fig._suptitle.get_text() == "λ = 0.5"
 
 
@@ -128,3 +129,72 @@ def test_markdown_table_cells_carry_the_units():
     # without units the table stays as before: bare numbers
     plain = format_metrics_markdown(rows).splitlines()
     assert plain[3].split("|")[7].strip() == f"{0.2 * 0.25 * (1 - np.exp(-40.0)):.4g}"
+
+
+# --- one legend, outside the axes; identical curves named -----------------------------------------------------
+
+def _legend_texts(fig):
+    (legend,) = fig.legends
+    return [tx.get_text() for tx in legend.get_texts()]
+
+
+@pytest.mark.parametrize("kind", ["responses", "torques"])
+def test_one_legend_per_figure_outside_the_axes(kind):
+    results = _results()
+    if kind == "responses":
+        fig = plot_joint_responses(results, None, reference=[1.0, 1.0, 1.0], disturbance_time=10.0)
+    else:
+        fig = plot_torques(results, None, disturbance_time=10.0)
+    legends_in_axes = [c for ax in fig.axes for c in ax.get_children() if isinstance(c, Legend)]
+    assert legends_in_axes == [] and all(ax.get_legend() is None for ax in fig.axes)
+    assert len(fig.legends) == 1
+    fig.canvas.draw()
+    box = fig.legends[0].get_window_extent()
+    assert not any(box.overlaps(ax.get_window_extent()) for ax in fig.axes)
+    assert box.y1 < min(ax.get_window_extent().y0 for ax in fig.axes)  # below the subplots
+
+
+def _two_joint_variants(curves):
+    """{label: (q1, q2)} sampled on t = 0..5 s -> a results table."""
+    t = np.linspace(0.0, 5.0, 501)
+    cols = {"variant": [], "time": [], "plant.q[1]": [], "plant.q[2]": []}
+    for label, (q1, q2) in curves.items():
+        cols["variant"] += [label] * t.size
+        cols["time"] += list(t)
+        cols["plant.q[1]"] += list(q1(t))
+        cols["plant.q[2]"] += list(q2(t))
+    return {k: np.asarray(v) for k, v in cols.items()}
+
+
+def test_identical_curves_are_named_in_the_legend():
+    def slow(t):
+        return 1.0 - np.exp(-t / 0.5)
+
+    def fast(t):
+        return 1.0 - np.exp(-t / 0.1)
+
+    def ramp(t):
+        return 0.2 * t
+
+    # b equals a everywhere (b's joint 2 within 1e-13 of the range 1: identical), c differs
+    same = _two_joint_variants({"a": (slow, ramp), "b": (slow, lambda t: ramp(t) + 1e-13), "c": (fast, ramp)})
+    fig = plot_joint_responses(same, None, reference=[1.0, 1.0])
+    texts = _legend_texts(fig)
+    assert texts[:2] == ["a", "b (identical to a)"]
+    # c equals a (and b) in q2 only: named with the subplot
+    assert texts[2] == "c (identical to a in $q_{2}$)"
+    assert texts[3:] == ["reference"]
+    # different curves: no note
+    different = _two_joint_variants({"a": (slow, ramp), "b": (fast, lambda t: ramp(t) + 1e-9)})
+    texts = _legend_texts(plot_joint_responses(different, None))
+    assert texts == ["a", "b"]
+    # the axes' own line labels stay the variant labels
+    assert [ln.get_label() for ln in fig.axes[0].get_lines()] == ["a", "b", "c", "reference"]
+
+
+def test_identical_curves_via_plot_signals():
+    t = np.linspace(0.0, 1.0, 11)
+    results = {"variant": np.array(["x"] * 11 + ["y"] * 11), "time": np.concatenate([t, t]),
+               "s[1]": np.concatenate([np.sin(t), np.sin(t)])}
+    fig = plot_signals(results, None, "s", "s", "1")
+    assert _legend_texts(fig) == ["x", "y (identical to x)"]

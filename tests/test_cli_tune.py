@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from fractions import Fraction
 import subprocess
 import sys
 from pathlib import Path
@@ -61,6 +62,32 @@ def test_tune_lambda_json(capsys, lam):
     assert "active_constraint" not in data
 
 
+@pytest.mark.parametrize("lam_text", ["0.2", "0.3", "0.15", "0.7", "0.02"])
+def test_tune_json_numbers_have_12_significant_digits(capsys, lam_text):
+    """The gains of eq 25 as exact fractions of the decimal λ, rounded to 12 significant digits:
+    no floating-point noise such as kp = 24.999999999999996 for λ = 0.2."""
+    code, out, err = run_main(capsys, "tune", "--lambda", lam_text, "--json")
+    assert code == 0 and err == ""
+    lam = Fraction(lam_text)
+    exact = {"lambda": lam, "kd": 3 / (2 * lam), "kp": 1 / lam**2, "ki": 1 / (4 * lam**3), "Tf": lam / 4,
+             "Mn": 6 / lam**2}
+    data = json.loads(out)
+    for key, value in exact.items():
+        assert data[key] == float(f"{float(value):.12g}"), (key, data[key], value)
+    raw = json.loads(out, parse_float=str)  # the digits as printed
+    for key in (*exact, "Ms"):
+        mantissa = raw[key].lower().split("e")[0].replace(".", "").replace("-", "").strip("0")
+        assert 1 <= len(mantissa) <= 12, (key, raw[key])
+
+
+def test_tune_json_lambda_02_prints_25(capsys):
+    code, out, _ = run_main(capsys, "tune", "--lambda", "0.2", "--json")
+    assert code == 0
+    assert '"kp": 25.0' in out and "24.99999" not in out
+    data = json.loads(out)
+    assert (data["kp"], data["ki"], data["kd"], data["Tf"], data["Mn"]) == (25.0, 31.25, 7.5, 0.05, 150.0)
+
+
 def test_tune_lambda_with_step(capsys):
     code, out, _ = run_main(capsys, "tune", "--lambda", "0.02", "--step", "0.001", "--json")
     assert code == 0
@@ -85,7 +112,7 @@ def test_tune_from_spec_noise_active(capsys):
     assert code == 0
     data = json.loads(out)
     assert data["active_constraint"] == "max_mn"
-    assert data["lambda"] == pytest.approx(math.sqrt(6 / 100), rel=1e-12)
+    assert data["lambda"] == float(f"{math.sqrt(6 / 100):.12g}")  # printed to 12 significant digits
     assert data["Mn"] == pytest.approx(100.0, rel=1e-12)
     assert data["Ms"] < 1.6 and data["Ms"] == pytest.approx(reference_ms(data["lambda"], 1e-3), abs=1e-6)
 

@@ -44,6 +44,12 @@ class Command:
 # ----------------------------------------------------------------------------- tune
 
 
+#: Significant digits of the numbers ``robopid tune --json`` prints: the gains are exact
+#: fractions of λ, and 12 digits drop the last-bit noise of their floating-point evaluation
+#: (kp = 1/0.2² prints 25.0, not 24.999999999999996).
+JSON_DIGITS = 12
+
+
 def _configure_tune(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "λ-tuning of the PID (eq 25): gains, Ms (eq 27) and Mn (eq 26) for a given λ, "
@@ -68,11 +74,13 @@ def _configure_tune(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="extra loop delay in whole steps (needs --step; default 0)",
     )
-    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    parser.add_argument("--json", action="store_true",
+                        help=f"print one JSON object instead of a table (numbers to {JSON_DIGITS} significant digits)")
 
 
 def _json_number(value: float):
-    return value if math.isfinite(value) else None
+    """``value`` rounded to :data:`JSON_DIGITS` significant digits; None (JSON null) if not finite."""
+    return float(f"{value:.{JSON_DIGITS}g}") if math.isfinite(value) else None
 
 
 def _run_tune(args: argparse.Namespace) -> int:
@@ -111,14 +119,14 @@ def _run_tune(args: argparse.Namespace) -> int:
     mn = noise_sensitivity(gains)
 
     result = {
-        "lambda": gains.lam,
-        "kp": gains.kp,
-        "ki": gains.ki,
-        "kd": gains.kd,
-        "Tf": gains.Tf,
+        "lambda": _json_number(gains.lam),
+        "kp": _json_number(gains.kp),
+        "ki": _json_number(gains.ki),
+        "kd": _json_number(gains.kd),
+        "Tf": _json_number(gains.Tf),
         "Ms": _json_number(ms),
-        "Mn": mn,
-        "step_size_s": args.step,
+        "Mn": _json_number(mn),
+        "step_size_s": _json_number(args.step),
         "delay_steps": args.delay_steps,
     }
     if active is not None:

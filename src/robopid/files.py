@@ -1,11 +1,19 @@
 """Output files: written to a temporary file beside the target, then renamed over it, with
-the mode any other file of the user gets (0666 less the umask; ``mkstemp`` makes them 0600)."""
+the mode any other file of the user gets (0666 less the umask; ``mkstemp`` makes them 0600).
+
+The members of the ZIP archives we write (FMUs) get that mode too: ``ZipFile.writestr`` with
+a bare name stores 0600, which ``unzip`` and other tools that extract an FMU apply to the
+extracted files (:func:`zip_member`, :func:`publish_zip`).
+"""
 
 from __future__ import annotations
 
 import os
+import time
+import zipfile
+from collections.abc import Iterable, Mapping
 
-__all__ = ["default_file_mode", "publish"]
+__all__ = ["default_file_mode", "publish", "publish_zip", "zip_member"]
 
 
 def _umask() -> int:
@@ -26,10 +34,56 @@ def default_file_mode() -> int:
     return 0o666 & ~_umask()
 
 
-def publish(tmp_path, path) -> None:
-    """Give the finished temporary file ``tmp_path`` the default mode, then rename it to ``path``."""
-    os.chmod(tmp_path, default_file_mode())
+def publish(tmp_path, path, mode: int | None = None) -> None:
+    """Give the finished temporary file ``tmp_path`` the default mode (or ``mode``, e.g. 0o644),
+    then rename it to ``path``."""
+    os.chmod(tmp_path, default_file_mode() if mode is None else mode)
     os.replace(tmp_path, path)
+
+
+def zip_member(name: str, original: zipfile.ZipInfo | None = None, file_mode: int | None = None) -> zipfile.ZipInfo:
+    """The header of archive member ``name``: deflated, Unix permissions ``file_mode``
+    (default :func:`default_file_mode`, 0644 for umask 022), plus execute wherever read is
+    allowed (0755) for a directory (name ending in ``/``) or when ``original`` had an execute
+    bit; ``original``'s date (default now)."""
+    file_mode = default_file_mode() if file_mode is None else file_mode
+    exec_mode = file_mode | ((file_mode & 0o444) >> 2)
+    date = original.date_time if original is not None else time.localtime()[:6]
+    info = zipfile.ZipInfo(name, date_time=date)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.create_system = 3  # Unix: extractors apply the permission bits
+    old = (original.external_attr >> 16) if original is not None else 0
+    if name.endswith("/"):
+        info.external_attr = ((0o040000 | exec_mode) << 16) | 0x10  # 0x10: the MS-DOS directory flag
+    else:
+        info.external_attr = (0o100000 | (exec_mode if old & 0o111 else file_mode)) << 16
+    return info
+
+
+def publish_zip(path, entries: Iterable[tuple[str, bytes]], originals: Mapping[str, zipfile.ZipInfo] | None = None,
+                mode: int | None = None) -> None:
+    """Write the ZIP archive ``path`` atomically (a temporary file beside it, then renamed).
+
+    ``entries``: ``(member name, data)`` in archive order; each member gets
+    :func:`zip_member`'s header (``originals[name]`` its date and execute bit). The archive file
+    gets ``mode`` (default :func:`default_file_mode`).
+    """
+    import tempfile
+
+    path = os.fspath(path)
+    originals = originals or {}
+    file_mode = default_file_mode()
+    fd, tmp = tempfile.mkstemp(suffix=os.path.splitext(path)[1], dir=os.path.dirname(path) or ".")
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
+            for name, data in entries:
+                out.writestr(zip_member(name, originals.get(name), file_mode), data)
+        publish(tmp, path, file_mode if mode is None else mode)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
 
 
 class FolderInUse(RuntimeError):

@@ -25,7 +25,7 @@ import tempfile
 from pathlib import Path
 
 from ..errors import RobopidError, RobotDescriptionError
-from ..files import publish
+from ..files import publish_zip
 from .model_description import rewrite_fmu
 from .python_record import RECORD_NAME, PythonRecordError, running_python_record
 from .robot_json import chain_to_dict, chain_to_json, joint_summary
@@ -364,7 +364,6 @@ def put_status_shim(fmu_path, model_identifier: str, status_shim: str = "auto") 
     For FMUs built by pythonfmu directly (the SSP stimulus FMU): the modelDescription is kept.
     Returns False when the shim is not built ("off", or "auto" without a C compiler; a warning).
     """
-    import os
     import zipfile
 
     from .status_shim import StatusShimError, shim_entries, shim_for_build
@@ -381,19 +380,11 @@ def put_status_shim(fmu_path, model_identifier: str, status_shim: str = "auto") 
         return False
     fmu_path = Path(fmu_path)
     with zipfile.ZipFile(fmu_path) as archive:
+        originals = {info.filename: info for info in archive.infolist()}
         entries = {info.filename: archive.read(info.filename) for info in archive.infolist()}
     entries = {**shim_entries(entries, model_identifier, shim),
                f"resources/{RECORD_NAME}": _python_record_text(model_identifier)}
-    fd, tmp = tempfile.mkstemp(suffix=".fmu", dir=fmu_path.parent)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
-            for name, data in entries.items():
-                out.writestr(name, data)
-        publish(tmp, fmu_path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    publish_zip(fmu_path, entries.items(), originals)  # the user's file mode, for the members too
     return True
 
 

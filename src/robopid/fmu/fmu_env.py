@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import RobopidError
-from ..files import publish
+from ..files import publish, publish_zip
 from .slave_base import _version_tuple
 from .python_record import RECORD_NAME, PythonRecord, PythonRecordError, describe_python, user_record_path
 
@@ -127,19 +127,11 @@ def _rewrite_record(fmu: Path, text: str) -> None:
     """Replace ``resources/robopid_python.cfg`` inside ``fmu`` (atomically, other members kept)."""
     member = f"resources/{RECORD_NAME}"
     with zipfile.ZipFile(fmu) as archive:
-        entries = [(info, archive.read(info.filename)) for info in archive.infolist() if info.filename != member]
-    fd, tmp = tempfile.mkstemp(suffix=".fmu", dir=fmu.parent)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
-            for info, data in entries:
-                out.writestr(info, data)
-            out.writestr(member, text)
-        os.chmod(tmp, fmu.stat().st_mode & 0o777)
-        os.replace(tmp, fmu)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+        originals = {info.filename: info for info in archive.infolist()}
+        entries = [(info.filename, archive.read(info.filename)) for info in archive.infolist()
+                   if info.filename != member]
+    # the members (the new record too) with the user's file mode; the FMU file keeps its own
+    publish_zip(fmu, entries + [(member, text.encode("utf-8"))], originals, mode=fmu.stat().st_mode & 0o777)
 
 
 def _write_file(path: Path, text: str) -> None:

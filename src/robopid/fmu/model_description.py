@@ -9,13 +9,11 @@ capability flags and the model's metadata. :func:`rewrite_fmu` applies it inside
 
 from __future__ import annotations
 
-import os
-import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from ..files import publish
+from ..files import publish_zip
 from .variables import UNITS
 
 #: Capability flags set on the CoSimulation element.
@@ -158,6 +156,7 @@ def rewrite_fmu(fmu_path, variables, files=None, **metadata) -> None:
     """
     fmu_path = Path(fmu_path)
     with zipfile.ZipFile(fmu_path) as zin:
+        originals = {item.filename: item for item in zin.infolist()}
         entries = [(item.filename, zin.read(item.filename)) for item in zin.infolist()]
     if files is not None:
         entries = list(files(dict(entries)).items())
@@ -169,13 +168,7 @@ def rewrite_fmu(fmu_path, variables, files=None, **metadata) -> None:
         element.tail = None
     ET.indent(root, space="  ")
     xml = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-    fd, tmp = tempfile.mkstemp(suffix=".fmu", dir=fmu_path.parent)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-            for name, data in entries:
-                zout.writestr(name, xml if name == "modelDescription.xml" else data)
-        publish(tmp, fmu_path)  # mkstemp makes it private; an FMU is for other tools
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    # the file and its members with the user's file mode (mkstemp and writestr make them 0600;
+    # an FMU and the files a tool extracts from it are for other tools and users)
+    publish_zip(fmu_path, [(name, xml if name == "modelDescription.xml" else data) for name, data in entries],
+                originals)

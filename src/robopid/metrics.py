@@ -1,21 +1,29 @@
 """Step-response and load-disturbance metrics of recorded signals (pure numpy, no FMI).
 
 Definitions (all times in s, measured from the step instant ``t_step``, default ``t[0]``;
-``step = r - y0``; the *band* is ``tolerance * |step|``, 2 % by default):
+samples before ``t_step`` are ignored, and a ``t_step`` between two samples starts the
+window with the linearly interpolated value at ``t_step``; ``step = r - y0``; the *band* is
+``tolerance * |step|``, 2 % by default):
 
 overshoot_pct
     ``100 * max(0, max((y - y0) / step) - 1)`` over the reference window
-    ``[t_step, t_d)`` (the whole signal when there is no disturbance).
+    ``[t_step, t_d)`` (``[t_step, t[-1]]`` when there is no disturbance).
 rise_time_s
     time from the first crossing of 10 % to the first crossing of 90 % of the step
-    (linear interpolation between samples); ``inf`` when 90 % is never reached.
+    after ``t_step`` (linear interpolation between samples); ``inf`` when 90 % is never
+    reached.
 settling_time_s
-    the instant the error ``r - y`` enters the band for the last time within the
-    reference window (interpolated), i.e. the last time it leaves ``±band`` going
-    backwards; ``0`` when it never leaves, ``inf`` when still outside at the window end.
+    time from ``t_step`` to the instant the error ``r - y`` enters the band for the last
+    time within the reference window (interpolated), i.e. the last time it leaves
+    ``±band`` going backwards; ``0`` when it never leaves, ``inf`` when still outside at
+    the window end.
+settled
+    ``False`` when the settling time is ``inf`` (outside the band at the end of the
+    reference window), ``True`` otherwise -- also for a zero step, which has no band.
 steady_state_error
     ``r - mean(y)`` over the last ``ss_fraction`` (5 %) of the reference window
-    (the window ends at ``t_d`` when there is a disturbance, at ``t[-1]`` otherwise).
+    (the window ends at ``t_d`` when there is a disturbance, at ``t[-1]`` otherwise);
+    NaN when not ``settled`` (the mean of a signal still moving is no steady value).
 disturbance_peak
     the signed deviation ``y - y_pre`` of largest magnitude for ``t >= t_d``, where
     ``y_pre`` is the pre-disturbance steady value (the mean used for the
@@ -31,6 +39,13 @@ peak_torque
 
 Metrics that need a non-zero step (overshoot, rise, settling, recovery) are NaN when
 ``step == 0``.
+
+Markdown table (:func:`format_metrics_markdown`): NaN prints ``–``; a joint that is not
+``settled`` prints ``not settled`` in both its settling and its steady-state-error cell; an
+``inf`` rise or recovery time prints ``not reached``. Values are in the signal's unit (rad
+by default; ``units=`` per joint, e.g. m for a prismatic joint), IAE in unit·s, the peak
+torque in N·m (``torque_units=`` per joint, e.g. N); with either mapping given, each cell
+carries its unit.
 """
 
 from __future__ import annotations
@@ -39,7 +54,7 @@ import csv
 import math
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +80,12 @@ class MetricsError(RobopidError, ValueError):
 
 @dataclass(frozen=True)
 class StepMetrics:
-    """Metrics of one joint's step response (see the module docstring for definitions)."""
+    """Metrics of one joint's step response (see the module docstring for definitions).
+
+    Times in s; ``steady_state_error``, ``disturbance_peak`` in the signal's unit (rad, or m
+    for a prismatic joint); ``iae`` in unit·s; ``peak_torque`` in N·m (N); ``settled``:
+    within the band at the end of the reference window (``steady_state_error`` is NaN if not).
+    """
 
     overshoot_pct: float
     rise_time_s: float
@@ -75,6 +95,7 @@ class StepMetrics:
     disturbance_peak: float
     recovery_time_s: float
     peak_torque: float
+    settled: bool
 
 
 @dataclass(frozen=True)
@@ -163,7 +184,8 @@ def step_metrics(
     tau : array_like, shape (N,), optional
         Torque signal (N·m) for ``peak_torque``.
     t_step : float, optional
-        Instant of the reference step, s; default ``t[0]``.
+        Instant of the reference step, s, in ``[t[0], t[-1])``; default ``t[0]``. Every
+        metric is measured from it (samples before it are ignored).
     tolerance : float
         Relative half-width of the settling/recovery band (0.02 = 2 % of the step).
     ss_fraction : float
@@ -183,11 +205,13 @@ def step_metrics(
         raise MetricsError(f"ss_fraction must be in (0, 1], got {ss_fraction!r}")
     t_step = float(t[0]) if t_step is None else float(t_step)
     if not t[0] <= t_step < t[-1]:
-        raise MetricsError(f"t_step = {t_step:.16g} s outside the signal's time range [{t[0]:.16g}, {t[-1]:.16g}] s")
-    active = t >= t_step
-    ta, ya = t[active], y[active]
+        raise MetricsError(f"t_step = {t_step:.16g} s outside the signal's time range [{t[0]:.16g}, {t[-1]:.16g}) s")
+    # the window starts exactly at t_step: its value interpolated when between two samples
+    active = t > t_step
+    ta = np.concatenate(([t_step], t[active]))
+    ya = np.concatenate(([np.interp(t_step, t, y)], y[active]))
     if y0 is None:
-        y0 = float(np.interp(t_step, t, y))
+        y0 = float(ya[0])
     r = float(reference)
     step = r - float(y0)
 
@@ -212,12 +236,11 @@ def step_metrics(
     if not np.any(ss_mask):
         ss_mask[-1] = True
     y_pre = float(np.mean(yw[ss_mask]))
-    sse = r - y_pre
 
     iae = _trapezoid(np.abs(r - ya), ta)
     if tau is not None:
         _, tau_arr = _check_signal(t, tau, "tau")
-        peak_torque = float(np.max(np.abs(tau_arr[active])))
+        peak_torque = float(max(abs(np.interp(t_step, t, tau_arr)), np.max(np.abs(tau_arr[active]))))
     else:
         peak_torque = math.nan
 
@@ -234,6 +257,8 @@ def step_metrics(
         rise = t90 - t10 if math.isfinite(t90) else math.inf
         entry = _last_entry(tw, np.abs(r - yw), band)
         settling = entry - t_step if math.isfinite(entry) else math.inf
+    settled = not math.isinf(settling)
+    sse = r - y_pre if settled else nan
 
     if t_d is None:
         dist_peak = recovery = nan
@@ -257,6 +282,7 @@ def step_metrics(
         disturbance_peak=dist_peak,
         recovery_time_s=recovery,
         peak_torque=peak_torque,
+        settled=settled,
     )
 
 
@@ -310,8 +336,15 @@ def split_variants(results: Mapping[str, Sequence]) -> list[tuple[str, dict[str,
     for lab in order:
         mask = labels == lab
         cols = {k: np.asarray(v)[mask].astype(np.float64) for k, v in results.items() if k != "variant"}
-        out.append((lab, cols))
+        out.append((str(lab), cols))
     return out
+
+
+def _number(value, name: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise MetricsError(f"{name} = {value!r} is not a number") from None
 
 
 def per_joint(value, joints: Sequence[int], name: str) -> dict[int, float | None]:
@@ -319,13 +352,36 @@ def per_joint(value, joints: Sequence[int], name: str) -> dict[int, float | None
     if value is None:
         return {j: None for j in joints}
     if np.isscalar(value):
-        return {j: float(value) for j in joints}
+        return {j: _number(value, name) for j in joints}
     if isinstance(value, Mapping):
-        return {j: (None if value.get(j) is None else float(value[j])) for j in joints}
+        return {j: (None if value.get(j) is None else _number(value[j], f"{name}[{j}]")) for j in joints}
     arr = list(value)
     if len(arr) != len(joints):
         raise MetricsError(f"{name} has {len(arr)} values, expected one per joint ({len(joints)}: {list(joints)})")
-    return {j: float(v) for j, v in zip(joints, arr)}
+    return {j: None if v is None else _number(v, f"{name}[{j}]") for j, v in zip(joints, arr)}
+
+
+#: Unit of a joint's signal and of its torque when no ``units`` / ``torque_units`` are given.
+DEFAULT_UNIT, DEFAULT_TORQUE_UNIT = "rad", "N·m"
+
+
+def per_joint_unit(units, joints: Sequence[int], default: str, name: str) -> dict[int, str]:
+    """``{joint: unit}`` for ``joints`` from a ``{joint index: unit string}`` mapping (or None).
+
+    Joints the mapping does not name get ``default``; keys that are no joint index (an int
+    >= 1) and values that are no non-empty string raise :class:`MetricsError` naming them.
+    """
+    if units is None:
+        return {j: default for j in joints}
+    if not isinstance(units, Mapping):
+        raise MetricsError(f"{name} must be a mapping joint index -> unit, e.g. {{1: 'rad', 3: 'm'}}; "
+                           f"got {units!r}")
+    for key, unit in units.items():
+        if isinstance(key, bool) or not isinstance(key, (int, np.integer)) or key < 1:
+            raise MetricsError(f"{name}: key {key!r} is not a joint index (an int >= 1)")
+        if not isinstance(unit, str) or not unit.strip():
+            raise MetricsError(f"{name}[{key}] = {unit!r}: expected a unit string such as 'rad' or 'm'")
+    return {j: units.get(j, default) for j in joints}
 
 
 def metrics_table(
@@ -337,6 +393,8 @@ def metrics_table(
     torque: str | None = "controller.tau",
     y0=None,
     tolerance: float = 0.02,
+    *,
+    step_time_s=None,
 ) -> list[MetricsRow]:
     """Metrics per variant × joint of a results table.
 
@@ -356,6 +414,10 @@ def metrics_table(
         Initial values; default each variant's first sample.
     tolerance : float
         Relative band for settling and recovery (0.02 = 2 %).
+    step_time_s : float or sequence of float (one per joint) or mapping joint -> float, optional
+        Instant of each joint's set-point step, s (``t_step`` of `step_metrics`): rise,
+        settling, overshoot, IAE and peak torque are measured from it. Default (``None``, or a
+        joint the mapping does not name): each variant's first sample.
 
     Returns
     -------
@@ -370,6 +432,7 @@ def metrics_table(
     joints = [int(j) for j in joints]
     refs = per_joint(reference, joints, "reference")
     starts = per_joint(y0, joints, "y0")
+    step_times = per_joint(step_time_s, joints, "step_time_s")
     rows = []
     for label, cols in variants:
         for j in joints:
@@ -379,15 +442,19 @@ def metrics_table(
             if refs[j] is None:
                 raise MetricsError(f"no reference value for joint {j}")
             tau_col = None if torque is None else cols.get(f"{torque}[{j}]")
-            m = step_metrics(
-                cols["time"],
-                cols[name],
-                y0=starts[j],
-                reference=refs[j],
-                disturbance_time=disturbance_time,
-                tau=tau_col,
-                tolerance=tolerance,
-            )
+            try:
+                m = step_metrics(
+                    cols["time"],
+                    cols[name],
+                    y0=starts[j],
+                    reference=refs[j],
+                    disturbance_time=disturbance_time,
+                    tau=tau_col,
+                    t_step=step_times[j],
+                    tolerance=tolerance,
+                )
+            except MetricsError as exc:
+                raise MetricsError(f"variant {label!r}, joint {j}: {exc}") from None
             rows.append(MetricsRow(variant=label, joint=j, reference=refs[j], metrics=m))
     return rows
 
@@ -404,27 +471,61 @@ _HEADERS = {
 }
 
 
-def _fmt(x: float) -> str:
+NOT_SETTLED = "not settled"
+
+
+def _fmt(x: float, unit: str | None = None) -> str:
     if math.isnan(x):
         return "–"
     if math.isinf(x):
         return "not reached"
-    return f"{x:.4g}"
+    return f"{x:.4g}" if unit is None else f"{x:.4g} {unit}"
 
 
-def format_metrics_markdown(rows: Sequence[MetricsRow], joint_symbol: str = "q") -> str:
-    """Render metrics rows as a GitHub-flavoured markdown table (one line per variant × joint)."""
+def format_metrics_markdown(rows: Sequence[MetricsRow], joint_symbol: str = "q", *, units=None,
+                            torque_units=None) -> str:
+    """Render metrics rows as a GitHub-flavoured markdown table (one line per variant × joint).
+
+    Parameters
+    ----------
+    rows : sequence of MetricsRow
+    joint_symbol : str
+        Prefix of the joint cell (``q`` → ``q3``).
+    units : mapping joint index (int, 1-based) -> str, optional
+        Unit of each joint's signal, e.g. ``{1: "rad", 3: "m"}``; joints not named: rad.
+    torque_units : mapping joint index -> str, optional
+        Unit of each joint's torque (generalised force), e.g. ``{1: "N.m", 3: "N"}``;
+        joints not named: N·m.
+
+    With ``units`` or ``torque_units`` given, each cell in a physical unit shows it after the
+    number (ss error and disturbance peak in the unit, IAE in unit·s, peak torque in the
+    torque unit); without either, the table is unit-free as before (rad, rad·s, N·m implied).
+    A joint that is not settled shows ``not settled`` in its settling and ss-error cells.
+    """
     from robopid.markdown import md_cell
 
-    names = [f.name for f in fields(StepMetrics)]
+    names = list(_HEADERS)
+    joints = sorted({row.joint for row in rows})
+    with_units = units is not None or torque_units is not None
+    unit_of = per_joint_unit(units, joints, DEFAULT_UNIT, "units")
+    torque_unit_of = per_joint_unit(torque_units, joints, DEFAULT_TORQUE_UNIT, "torque_units")
     head = "| variant | joint | " + " | ".join(md_cell(_HEADERS[n]) for n in names) + " |"
     sep = "|" + "---|" * (len(names) + 2)
     lines = [head, sep]
     for row in rows:
         vals = asdict(row.metrics)
-        lines.append(
-            f"| {md_cell(row.variant)} | {joint_symbol}{row.joint} | " + " | ".join(_fmt(vals[n]) for n in names) + " |"
-        )
+        cell_unit = dict.fromkeys(names)
+        if with_units:
+            u = unit_of[row.joint]
+            cell_unit.update(steady_state_error=u, disturbance_peak=u, iae=f"{u}·s",
+                             peak_torque=torque_unit_of[row.joint])
+        cells = []
+        for n in names:
+            if n in ("settling_time_s", "steady_state_error") and not row.metrics.settled:
+                cells.append(NOT_SETTLED)
+            else:
+                cells.append(md_cell(_fmt(vals[n], cell_unit[n])))
+        lines.append(f"| {md_cell(row.variant)} | {joint_symbol}{row.joint} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

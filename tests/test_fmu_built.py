@@ -25,13 +25,9 @@ Q0 = [0.0, math.pi / 4, 0.0]
 
 
 @pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    """Build the NeuroArm3 FMUs once per session: {"plant": path, "controller": path}."""
-    from robopid.fmu.builder import build_robot_fmus
-
-    out = tmp_path_factory.mktemp("fmus")
-    plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=out)
-    return {"plant": str(plant), "controller": str(controller), "dir": str(out)}
+def fmus(neuroarm3_fmus):
+    """The session's NeuroArm3 FMUs (tests/conftest.py) as strings: {"plant", "controller", "dir"}."""
+    return {key: str(value) for key, value in neuroarm3_fmus.items()}
 
 
 def _run(case: str, *args, timeout=600):

@@ -55,11 +55,9 @@ torques = false
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    from robopid.fmu.builder import build_robot_fmus
-
+def fmus(tmp_path_factory, neuroarm3_fmus):
     out = tmp_path_factory.mktemp("mapping_fmus")
-    plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=out)
+    plant, controller = neuroarm3_fmus["plant"], neuroarm3_fmus["controller"]
     proc = subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(FMUS_SRC / "ForeignDegPlant.py"),
                            "-d", str(out), str(FMUS_SRC / "cosim_test_base.py")], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -143,3 +143,89 @@ def test_an_unstable_sampled_loop_is_warned_flagged_and_exits_3(tmp_path, neuroa
     assert np.max(np.abs(fast["controller.tau[1]"])) == pytest.approx(20.0, rel=1e-12)
     assert np.max(np.abs(slow["controller.tau[1]"])) < 5.0
     assert np.max(np.abs(fast["plant.q[1]"][-10:] - 1.0)) > 0.05
+
+
+def test_a_prismatic_robot_gets_its_units_and_settling_counts_from_the_step(tmp_path):
+    """An arm with a prismatic joint, built into FMUs (which declare m and N for it), with a
+    set-point step at 0.5 s: the summary's table shows m / N for that joint, and the settling time
+    counts from the step (checked against the recorded response by hand)."""
+    from test_robot_summary import PRISMATIC_ARM
+
+    from robopid.fmu.builder import build_robot_fmus
+    from robopid.results import read_results_csv
+
+    urdf = tmp_path / "lift_arm.urdf"
+    urdf.write_text(PRISMATIC_ARM)
+    plant, controller = build_robot_fmus(urdf, "Lift", dest_dir=tmp_path / "fmus", status_shim="off")
+    scenario = tmp_path / "lift.toml"
+    scenario.write_text(f"""
+[scenario]
+name = "lift"
+[components.plant]
+fmu = "{plant.as_posix()}"
+[components.plant.parameters]
+q0 = [0.0, 0.1]
+[components.controller]
+fmu = "{controller.as_posix()}"
+[components.controller.parameters]
+lambda = 0.1
+[[stimuli]]
+target = "controller.q_ref"
+kind = "step"
+time = 0.5
+before = [0.0, 0.1]
+after = [0.5, 0.3]
+[experiment]
+stop = 3.0
+step = 0.001
+[record]
+every = 1
+[figures]
+responses = true
+torques = true
+""")
+    report = run_scenario(scenario, tmp_path / "out", progress=False, workers=1)
+    assert report.exit_code == 0, report.failures
+    assert report.units == {1: "rad", 2: "m"} and report.torque_units == {1: "N.m", 2: "N"}
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "set-point step at t = 0.5 s" in summary
+    row2 = next(line for line in summary.splitlines() if line.startswith("| nominal | q2 |"))
+    assert " m |" in row2 and " N |" in row2 and "rad" not in row2
+    # settling of joint 2 by hand: the last time |0.3 - q| is outside 2 % of the 0.2 m step, from 0.5 s
+    results = read_results_csv(tmp_path / "out" / "results.csv")["nominal"]
+    t, q = results.time, results["plant.q[2]"]
+    outside = np.nonzero((np.abs(0.3 - q) > 0.02 * 0.2) & (t >= 0.5))[0]
+    by_hand = t[outside[-1] + 1] - 0.5
+    metric = next(r for r in report.metrics if r.joint == 2).metrics.settling_time_s
+    assert metric == pytest.approx(by_hand, abs=1.5e-3)  # within one sample (the metric interpolates)
+    assert 0.5 < metric < 1.5  # ≈ 8.8 λ minus nothing: counted from the step, not from t = 0
+
+
+def test_initial_positions_outside_the_joint_limits_are_refused(tmp_path, neuroarm3_fmus):
+    """q0 = 45 (degrees typed as radians) against NeuroArm-3's shoulder limit ±1.745 rad (the URDF's,
+    carried by the plant FMU): refused before anything runs, naming the variant, joint and limits."""
+    from robopid.robots import load_robot
+
+    upper = load_robot("neuroarm3").model.upper[1]
+    path = _neuroarm_scenario(tmp_path, neuroarm3_fmus, 0.001, (0.5,), stop_s=1.5)
+    path.write_text(path.read_text().replace("q0 = [0.0, 0.7853981633974483, 0.0]", "q0 = [0.0, 45.0, 0.0]"))
+    out = tmp_path / "out"
+    with pytest.raises(ScenarioError) as info:
+        run_scenario(path, out, progress=False)
+    message = str(info.value)
+    assert "plant.q0[2]: variant 'lambda 0.5': q0[2] = 45.0 rad is outside the limits" in message
+    assert f"[{-upper:g}, {upper:g}] rad of joint 'shoulder_pitch'" in message and "degrees typed as radians" in message
+    assert not out.exists()  # nothing created
+    proc = robopid_run(path, "--out", out)
+    assert proc.returncode == 2 and "outside the limits" in proc.stderr
+
+
+def test_a_lambda_longer_than_the_experiment_is_warned(tmp_path, neuroarm3_fmus):
+    path = _neuroarm_scenario(tmp_path, neuroarm3_fmus, 0.01, (5.0,), stop_s=2.0)
+    out = tmp_path / "out"
+    proc = robopid_run(path, "--out", out)
+    assert proc.returncode == 0, proc.stderr  # a warning, not a refusal: it could be deliberate
+    warning = "variant 'lambda 5': λ = 5 s is longer than the whole experiment (2 s)"
+    assert f"warning: {warning}" in proc.stderr
+    summary = (out / "summary.md").read_text()
+    assert "**Warnings** (checks before the run):" in summary and warning in summary

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import math
 import shutil
 import zipfile
@@ -15,7 +16,10 @@ from robopid.errors import RobopidError
 from robopid.scenario import ScenarioError, load_scenario, parse_scenario, resolve_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
+#: The scenarios the project ships (a user's own files in scenarios/ are never treated as shipped:
+#: the tutorial tells users to write theirs there). A new shipped scenario is added here.
+SHIPPED_NAMES = ("mass_decrease", "neuroarm6", "noise", "paper_fig5", "paper_fig6", "swap_plants")
+SHIPPED = [ROOT / "scenarios" / f"{name}.toml" for name in SHIPPED_NAMES]
 
 
 # --- a hand-written FMI 2.0 CS modelDescription in a zip (no binaries: enough for the parser) -----
@@ -240,6 +244,8 @@ every = 0
         "experiment.algorithm": "did you mean 'gauss-seidel'",
         "record.every": "must be >= 1",
         "variants[1].label": "missing required",
+        # and the FMU-variable problems in the same pass (issue #13): q0 has 3 entries in this FMU
+        "components.plant.parameters.q0": "q0[4]: index out of range, NeuroArm3Plant.fmu has q0[1..3]",
     }
     for key, text_part in expected.items():
         assert key in probs, f"{key} not reported; got {sorted(probs)}"
@@ -623,14 +629,13 @@ def test_resume_keeps_completed_variants(toy_fmus, tmp_path, monkeypatch):
 
 
 @pytest.mark.fmu
-def test_paper_fig5_nominal_with_built_fmus_follows_the_closed_loop(tmp_path):
+def test_paper_fig5_nominal_with_built_fmus_follows_the_closed_loop(tmp_path, neuroarm3_fmus):
     """Shipped scenario + the project's FMUs: nominal q_i(t) vs q0 + (r - q0) L^-1[(λs/4+1)/(s(λs+1)^4)]."""
-    builder = pytest.importorskip("robopid.fmu.builder")
     from robopid.metrics import read_results_csv
     from robopid.runs import run_scenario
 
-    builder.build_builtin_fmus(tmp_path / "fmus")
     text = (ROOT / "scenarios" / "paper_fig5.toml").read_text()
+    text = text.replace('"../fmus/', f'"{neuroarm3_fmus["dir"].as_posix()}/')
     text = text.split("[[variants]]")[0] + '[[variants]]\nlabel = "nominal"\n'  # nominal only
     text = text.replace("stop = 20.0", "stop = 6.0").replace("time = 10.0", "time = 5.0")
     text += "[metrics]\ndisturbance_time = 5.0\n[figures]\nresponses = false\ntorques = false\n"
@@ -683,3 +688,40 @@ def test_missing_fmu_hint_gives_the_command_that_builds_it(tmp_path):
     with pytest.raises(ScenarioError, match=r"ScaraPlant\.fmu \(build it with `python build_fmus.py --robot "
                                             r"YOUR_ROBOT\.urdf --name Scara --out "):
         resolve_scenario(s)
+
+
+def test_a_missing_stop_is_one_problem_not_a_made_up_one(fmus):
+    """Issue #13: a missing ``stop`` used to bring a second, made-up problem about a placeholder
+    stop of 1.0 s (the disturbance time checked against it); typos in FMU variable names come in
+    the same pass as the file's own problems."""
+    text = BASE.format(plant_extra="", extra="")
+    text = re.sub(r"(?m)^stop = .*$", "", text, count=1)
+    text = text.replace('"plant.mass_factor"', '"plant.mass_factr"') if '"plant.mass_factor"' in text else text
+    text += '\n[metrics]\ndisturbance_time = 2.0\n[[variants]]\nlabel = "typo"\n"plant.mass_factr" = 1.1\n'
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(write(fmus, text))
+    probs = problems_of(exc)
+    assert probs["experiment.stop"].startswith("missing required")
+    assert "metrics.disturbance_time" not in probs  # not checked against a placeholder
+    assert any(key.startswith("variants[") and "mass_factr" in key + message and "mass_factor" in message
+               for key, message in probs.items()), probs
+
+
+def test_sweep_labels_are_short(fmus):
+    """Issue #13: a sweep's default labels drop the component and print values plainly."""
+    extra = '[sweep]\nparameter = "controller.lambda"\nvalues = [0.5, 0.1, 2]\n'
+    s = load_scenario(write(fmus, BASE.format(plant_extra="", extra=extra)))
+    assert [v.label for v in s.variants] == ["lambda = 0.5", "lambda = 0.1", "lambda = 2"]
+    extra = '[sweep]\nparameter = "plant.mass_factor"\nvalues = [1.0, [1.1, 1.2, 1.3]]\n'
+    s = load_scenario(write(fmus, BASE.format(plant_extra="", extra=extra)))
+    assert [v.label for v in s.variants] == ["mass_factor = 1", "mass_factor = [1.1, 1.2, 1.3]"]
+
+
+def test_the_shipped_list_is_complete():
+    """Every shipped scenario exists and is in git (a file only on this machine is a user's)."""
+    import subprocess
+
+    tracked = subprocess.run(["git", "ls-files", "scenarios/*.toml"], capture_output=True, text=True, cwd=ROOT)
+    assert all(path.is_file() for path in SHIPPED)
+    if tracked.returncode == 0 and tracked.stdout.strip():
+        assert sorted(Path(line).stem for line in tracked.stdout.split()) == sorted(SHIPPED_NAMES)

@@ -18,20 +18,23 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FIG6 = ROOT / "scenarios" / "paper_fig6.toml"
-FMUS = [ROOT / "fmus" / "NeuroArm3Plant.fmu", ROOT / "fmus" / "NeuroArm3Controller.fmu"]
+SHIPPED_FIG6 = ROOT / "scenarios" / "paper_fig6.toml"
+#: paper_fig6 pointing at the session's NeuroArm-3 FMUs (set by the fixture below; the shipped
+#: file points at ../fmus/, the repository's build output, which the tests never write)
+FIG6: Path = SHIPPED_FIG6
+FMU_DIR: Path = ROOT / "fmus"
 
 pytestmark = pytest.mark.fmu
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _project_fmus():
-    """The scenarios point at ../fmus/: build NeuroArm3's FMUs there (build output) when missing."""
-    if not all(p.is_file() for p in FMUS):
-        from robopid.fmu.builder import build_robot_fmus
-
-        build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=ROOT / "fmus")
-    assert all(p.is_file() for p in FMUS)
+def _session_fmus(neuroarm3_fmus, tmp_path_factory):
+    global FIG6, FMU_DIR
+    FMU_DIR = neuroarm3_fmus["dir"]
+    FIG6 = tmp_path_factory.mktemp("fig6") / "paper_fig6.toml"
+    FIG6.write_text(SHIPPED_FIG6.read_text().replace('"../fmus/', f'"{FMU_DIR.as_posix()}/'))
+    yield
+    FIG6, FMU_DIR = SHIPPED_FIG6, ROOT / "fmus"
 
 _CHILD = textwrap.dedent(
     """
@@ -102,7 +105,7 @@ def fig6_ssp(tmp_path_factory) -> Path:
 def _jacobi_scenario(tmp_path: Path) -> Path:
     """paper_fig6 with algorithm = "jacobi" (what fmpy's loop does from step 1 on)."""
     text = FIG6.read_text().replace('algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
-    text = text.replace('"../fmus/', f'"{ROOT}/fmus/')
+    text = text.replace('"../fmus/', f'"{FMU_DIR.as_posix()}/')
     assert 'algorithm = "jacobi"' in text
     path = tmp_path / "fig6_jacobi.toml"
     path.write_text(text)
@@ -161,7 +164,7 @@ def test_archive_passes_fmpy_ssd_schema_validation_and_holds_the_fmus(fig6_ssp):
 def test_linear_transformation_round_trip(tmp_path):
     from robopid.ssp import export_ssp, read_ssp
 
-    text = FIG6.read_text().replace('"../fmus/', f'"{ROOT}/fmus/')
+    text = FIG6.read_text().replace('"../fmus/', f'"{FMU_DIR.as_posix()}/')
     text = text.replace("[scenario]\n", "[scenario]\nconnect_by_name = false\n", 1)
     conns = "".join(
         f'[[connections]]\nfrom = "plant.{v}[{i}]"\nto = "controller.{v}[{i}]"\n' + (
@@ -281,7 +284,7 @@ def test_noise_stimulus_and_unknown_variant_are_refused(tmp_path):
 
     with pytest.raises(SspError, match=r"no variant 'nope'.*'nominal'"):
         export_ssp(FIG6, tmp_path / "x.ssp", variant="nope")
-    text = FIG6.read_text().replace('"../fmus/', f'"{ROOT}/fmus/') + textwrap.dedent(
+    text = FIG6.read_text().replace('"../fmus/', f'"{FMU_DIR.as_posix()}/') + textwrap.dedent(
         """
         [[stimuli]]
         target = "controller.q[1]"

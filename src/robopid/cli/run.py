@@ -104,7 +104,7 @@ def run_from_args(args) -> int:
         print(f"robopid run: cannot write the results: {exc}", file=sys.stderr)
         return 1
     if report.metrics:
-        print(format_metrics_markdown(report.metrics), end="")
+        print(format_metrics_markdown(report.metrics, units=report.units, torque_units=report.torque_units), end="")
     for label, message in report.failures.items():
         print(f"robopid run: variant {label!r} failed: {message}", file=sys.stderr)
     for label, why in report.unstable.items():

@@ -127,6 +127,23 @@ def signal_units(resolved: ResolvedScenario, signal: str) -> dict:
     return units
 
 
+def units_or_none(units: dict):
+    """``units`` without the joints whose FMU declares no unit (they keep the default), or None."""
+    known = {j: u for j, u in units.items() if u}
+    return known or None
+
+
+def metric_units(resolved: ResolvedScenario) -> tuple:
+    """({joint: unit} of the metrics signal, {joint: unit} of its torque), as the FMUs declare them;
+    (None, None) when they are all rad and N·m, the defaults (or nothing is declared)."""
+    spec = resolved.scenario.metrics
+    units = units_or_none(signal_units(resolved, spec.signal))
+    torque_units = units_or_none(signal_units(resolved, spec.torque))
+    if units and set(units.values()) == {"rad"} and (not torque_units or set(torque_units.values()) == {"N.m"}):
+        return None, None  # the defaults: tables and figures as they always were
+    return units, torque_units
+
+
 def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
     """Metrics rows, figures, problems and unstable variants of the completed variants
     ``[(label, Results)]`` (in the scenario's order).
@@ -155,12 +172,14 @@ def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
             try:
                 rows += metrics_table(columns_of([(label, results)]), spec.reference, joints=spec.joints,
                                       disturbance_time=spec.disturbance_time, signal=spec.signal,
-                                      torque=spec.torque if has_torque else None, tolerance=spec.tolerance)
+                                      torque=spec.torque if has_torque else None, tolerance=spec.tolerance,
+                                      step_time_s=spec.step_time)
             except MetricsError as exc:
                 problems[f"metrics: {label}"] = str(exc)
     if not figures:  # an interrupted run leaves quickly
         return rows, paths, problems, unstable
     columns = columns_of(ordered)
+    units, torque_units = metric_units(resolved)
     options = scenario.figures
     title = options.title or scenario.name
     try:
@@ -168,13 +187,68 @@ def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
             path = out_dir / "responses.png"
             plot_joint_responses(columns, path, joints=spec.joints, reference=spec.reference,
                                  disturbance_time=spec.disturbance_time, title=title, prefix=spec.signal,
-                                 dpi=options.dpi)
+                                 dpi=options.dpi, units=units)
             paths.append(path)
         if options.torques and has_torque:
             path = out_dir / "torques.png"
             plot_torques(columns, path, joints=spec.joints, disturbance_time=spec.disturbance_time, title=title,
-                         prefix=spec.torque, dpi=options.dpi)
+                         prefix=spec.torque, dpi=options.dpi, torque_units=torque_units)
             paths.append(path)
     except MetricsError as exc:
         problems["metrics: figures"] = str(exc)
     return rows, paths, problems, unstable
+
+
+# ----------------------------------------------------------------------------- joint limits
+
+
+def _robot_description(fmu_path):
+    """The robot.json a robopid plant FMU carries (its joint limits), or None for other FMUs."""
+    import json
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(fmu_path) as archive:
+            return json.loads(archive.read("resources/robot.json"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def limit_problems(resolved: ResolvedScenario) -> list:
+    """Problems: initial joint positions ``q0[i]`` outside the joint limits the plant FMU carries
+    (robopid plant FMUs carry the URDF's limits in resources/robot.json; other FMUs: no check)."""
+    import math
+
+    from robopid.scenario.problems import Problem
+    from robopid.scenario.resolve import variant_fmu
+
+    scenario = resolved.scenario
+    component = scenario.metrics.signal.partition(".")[0]
+    if component not in scenario.components:
+        return []
+    problems = []
+    checked: dict = {}
+    for label, comps in resolved.parameters.items():
+        fmu = variant_fmu(scenario, label, component)
+        if fmu not in checked:
+            checked[fmu] = _robot_description(fmu)
+        robot = checked[fmu]
+        if not robot or "lower" not in robot or "upper" not in robot:
+            continue
+        values = comps.get(component, {})
+        for i, (lower, upper) in enumerate(zip(robot["lower"], robot["upper"]), start=1):
+            q0 = values.get(f"q0[{i}]")
+            if not _is_number(q0) or lower is None or upper is None:
+                continue
+            lower, upper = float(lower), float(upper)
+            if not (lower - 1e-12 <= float(q0) <= upper + 1e-12):
+                prismatic = robot.get("joint_types", [""] * i)[i - 1] == "prismatic"
+                unit = "m" if prismatic else "rad"
+                hint = (f" ({q0:g} rad is {math.degrees(q0):g}°: degrees typed as radians?)"
+                        if not prismatic and abs(q0) > 2 * math.pi else "")
+                joint = robot.get("joint_names", [f"joint {i}"] * i)[i - 1]
+                problems.append(Problem(str(scenario.path), f"{component}.q0[{i}]",
+                                        f"variant {label!r}: q0[{i}] = {q0!r} {unit} is outside the limits "
+                                        f"[{lower:g}, {upper:g}] {unit} of joint {joint!r} that {fmu.name} carries"
+                                        + hint))
+    return problems

@@ -20,6 +20,16 @@ def _partial_labels(path: Path) -> set:
         return set()
 
 
+def _times(step_time) -> str:
+    """The set-point step instant(s) for the metrics sentence."""
+    if isinstance(step_time, (int, float)):
+        return f"{step_time:g}"
+    items = step_time.items() if isinstance(step_time, dict) else enumerate(step_time, start=1)
+    values = {f"{t:g}" for _, t in items}
+    return values.pop() if len(values) == 1 else ", ".join(f"{t:g} (joint {j})" for j, t in (
+        step_time.items() if isinstance(step_time, dict) else enumerate(step_time, start=1)))
+
+
 def summary_markdown(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path, resumed=(),
                      interrupted: str | None = None, partial_csv: Path | None = None, interrupted_by: str = "SIGINT",
                      *, interrupted_variants=(), unstable=None, warnings=()) -> str:
@@ -86,9 +96,16 @@ def summary_markdown(resolved: ResolvedScenario, rows, failures, completed, figu
     if rows:
         lines.append(f"Signal `{m.signal}[i]`, torque `{m.torque}[i]`, band ±{100 * m.tolerance:g} % of the step"
                      + (f", disturbance at t = {m.disturbance_time:g} s" if m.disturbance_time is not None else "")
-                     + ". Times in s, errors and peaks in the signal's unit (rad), IAE in rad·s, torque in N·m; "
-                       "'not reached': not within the band by the end of the window.")
-        lines += ["", format_metrics_markdown(rows)]
+                     + (f", set-point step at t = {_times(m.step_time)} s" if m.step_time is not None else "")
+                     + ". Times in s from the set-point step; errors and peaks in the signal's unit, IAE in its unit·s, "
+                       "torque in N·m or N, as the FMUs declare them (rad and N·m unless a cell says otherwise); "
+                       "'not settled': still outside the band at the end of the window (no steady-state error then); "
+                       "'not reached': 90 % of the step (rise) or the band after the disturbance (recovery) not "
+                       "reached by the end of the window.")
+        from robopid.profiles.robot_pid import metric_units
+
+        units, torque_units = metric_units(resolved)
+        lines += ["", format_metrics_markdown(rows, units=units, torque_units=torque_units)]
     else:
         lines.append("No metrics (no completed variant, or no reference values).")
     for label, msg in failures.items():

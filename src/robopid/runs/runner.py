@@ -56,6 +56,9 @@ class RunReport:
     interrupted_variants: tuple[str, ...] = ()
     unstable: Mapping[str, str] = field(default_factory=lambda: _frozen({}))
     warnings: tuple[str, ...] = ()
+    #: {joint: unit} of the metrics signal and torque as the FMUs declare them (None: rad, N·m)
+    units: Mapping[int, str] | None = None
+    torque_units: Mapping[int, str] | None = None
 
     @property
     def exit_code(self) -> int:
@@ -116,6 +119,11 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
     resolved = resolve_scenario(scenario, require_binaries=True)
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
         raise ScenarioError([Problem(str(scenario.path), "", f"workers = {workers!r}; expected an integer >= 1")])
+    from robopid.profiles import robot_pid
+
+    problems = robot_pid.limit_problems(resolved)  # before anything is created or locked
+    if problems:
+        raise ScenarioError(problems)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
@@ -248,6 +256,7 @@ def _report(resolved, store, ordered, failures, resumed, interrupted, interrupte
     from robopid.reports.summary import summary_markdown
 
     rows, figures, unstable = [], [], {}
+    units, torque_units = robot_pid.metric_units(resolved)
     if ordered:
         rows, figures, problems, unstable = robot_pid.analyse(resolved, ordered, store.out_dir,
                                                              figures=not interrupted)
@@ -262,4 +271,5 @@ def _report(resolved, store, ordered, failures, resumed, interrupted, interrupte
         out_dir=store.out_dir, results_csv=results_path, summary_md=summary, figures=tuple(figures),
         metrics=tuple(rows), completed=tuple(label for label, _ in ordered), failures=_frozen(failures),
         resumed=resumed, interrupted=interrupted_label, partial_csv=partial_path, interrupted_by=interrupted_by,
-        interrupted_variants=tuple(interrupted), unstable=_frozen(unstable), warnings=tuple(warnings))
+        interrupted_variants=tuple(interrupted), unstable=_frozen(unstable), warnings=tuple(warnings),
+        units=units, torque_units=torque_units)

@@ -116,11 +116,13 @@ class VariantSpec:
 
 @dataclass(frozen=True)
 class MetricsSpec:
-    """``[metrics]``: which joints, set points (rad), disturbance instant (s), signal names."""
+    """``[metrics]``: which joints, set points (rad or m), the set-point step's instant (s; a number,
+    one per joint, or {joint: s} deduced from the step stimuli), disturbance instant (s), signal names."""
 
     joints: tuple[int, ...] | None = None
     reference: tuple[float, ...] | float | None = None
     disturbance_time: float | None = None
+    step_time: tuple[float, ...] | float | Mapping[int, float] | None = None
     signal: str = "plant.q"
     torque: str = "controller.tau"
     tolerance: float = 0.02

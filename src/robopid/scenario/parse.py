@@ -58,7 +58,7 @@ KEYS: dict[str, tuple[str, ...]] = {
     "record": ("variables", "every"),
     "variants": ("label", "description", "fmu"),
     "sweep": ("parameter", "values", "labels"),
-    "metrics": ("joints", "reference", "disturbance_time", "signal", "torque", "tolerance"),
+    "metrics": ("joints", "reference", "step_time", "disturbance_time", "signal", "torque", "tolerance"),
     "figures": ("responses", "torques", "dpi", "title"),
 }
 
@@ -344,6 +344,13 @@ def _variant_fmus(t: Mapping, path: str, ck: _Checker, comps, base: Path) -> dic
     return out
 
 
+def _format_value(value) -> str:
+    """A sweep value for a label: numbers with repr's shortest form (0.5, not 0.50000), arrays bracketed."""
+    if isinstance(value, list):
+        return "[" + ", ".join(_format_value(v) for v in value) + "]"
+    return f"{value:.12g}" if _is_number(value) else str(value).lower() if isinstance(value, bool) else str(value)
+
+
 def _parse_variants(doc, ck: _Checker, comps, base: Path | None = None) -> list[VariantSpec]:
     out = []
     if "variants" in doc and "sweep" in doc:
@@ -368,7 +375,9 @@ def _parse_variants(doc, ck: _Checker, comps, base: Path | None = None) -> list[
             for k, v in enumerate(values, start=1):
                 expanded = _expand_value(param, v, f"sweep.values[{k}]", ck)
                 if expanded:
-                    label = labels[k - 1] if labels else f"{param}={v}"
+                    # the variable's name without its component, unless that is ambiguous
+                    short = param.split(".", 1)[1]
+                    label = labels[k - 1] if labels else f"{short} = {_format_value(v)}"
                     out.append(VariantSpec(label, _frozen(expanded)))
     seen: dict[str, int] = {}
     for k, v in enumerate(out, start=1):
@@ -391,6 +400,17 @@ def _deduce_reference(stimuli: Sequence[StimulusSpec], signal_input: str = "q_re
             elif s.kind == "step":
                 ref[int(m.group("index"))] = float(s.fields["after"])
     return ref
+
+
+def _deduce_step_time(stimuli: Sequence[StimulusSpec], signal_input: str = "q_ref") -> dict[int, float]:
+    """{joint: instant of the set-point step, s} from the ``step`` stimuli on ``signal_input[i]``."""
+    times = {}
+    for s in stimuli:
+        comp, var = s.target.split(".", 1)
+        m = _INDEXED.match(var)
+        if m and m.group("base") == signal_input and s.kind == "step":
+            times[int(m.group("index"))] = float(s.fields["time"])
+    return times
 
 
 def _parse_metrics(doc, ck: _Checker, stimuli) -> MetricsSpec:
@@ -425,6 +445,23 @@ def _parse_metrics(doc, ck: _Checker, stimuli) -> MetricsSpec:
             else:
                 reference = tuple(deduced[j] for j in want)
                 joints = tuple(want)
+    step_time = t.get("step_time")
+    if step_time is not None:
+        if _is_number(step_time):
+            step_time = float(step_time)
+        elif isinstance(step_time, list) and step_time and all(_is_number(e) for e in step_time):
+            step_time = tuple(float(e) for e in step_time)
+            if joints is not None and len(step_time) != len(joints):
+                ck.add(f"{p}.step_time", f"{len(step_time)} values for {len(joints)} joints {list(joints)}")
+        else:
+            ck.add(f"{p}.step_time", f"expected a time in s or an array of them, got {step_time!r}")
+            step_time = None
+    else:
+        deduced = _deduce_step_time(stimuli)
+        if deduced and joints is not None:
+            step_time = tuple(deduced.get(j, 0.0) for j in joints)
+        elif deduced:
+            step_time = dict(sorted(deduced.items()))
     dist = ck.get(t, "disturbance_time", p, "number", default=None)
     tol = ck.get(t, "tolerance", p, "number", default=0.02)
     if tol is not None and not 0 < tol < 1:
@@ -434,6 +471,7 @@ def _parse_metrics(doc, ck: _Checker, stimuli) -> MetricsSpec:
         joints=joints,
         reference=reference,
         disturbance_time=dist,
+        step_time=step_time,
         signal=ck.get(t, "signal", p, "string", default="plant.q"),
         torque=ck.get(t, "torque", p, "string", default="controller.tau"),
         tolerance=tol,
@@ -486,13 +524,19 @@ def parse_scenario(text: str, path="<string>", check_fmus: bool = True) -> Scena
     comps = _parse_components(doc, ck, base)
     connections = _parse_connections(doc, ck, comps)
     stimuli = _parse_stimuli(doc, ck, comps)
+    before = len(ck.problems)
     experiment = _parse_experiment(doc, ck)
+    # the checks that need the experiment's times run only when they are the file's, never against
+    # the placeholders a broken [experiment] leaves
+    experiment_ok = len(ck.problems) == before
     record = _parse_record(doc, ck, comps)
     variants = _parse_variants(doc, ck, comps, base)
     metrics = _parse_metrics(doc, ck, stimuli)
     figures = _parse_figures(doc, ck)
-    _check_memory(experiment, record, stimuli, comps, ck)
-    if metrics.disturbance_time is not None and not experiment.start < metrics.disturbance_time < experiment.stop:
+    if experiment_ok:
+        _check_memory(experiment, record, stimuli, comps, ck)
+    if (experiment_ok and metrics.disturbance_time is not None
+            and not experiment.start < metrics.disturbance_time < experiment.stop):
         ck.add("metrics.disturbance_time",
                f"{metrics.disturbance_time!r} s outside the experiment ({experiment.start!r}, {experiment.stop!r}) s")
     scenario = Scenario(
@@ -507,15 +551,20 @@ def parse_scenario(text: str, path="<string>", check_fmus: bool = True) -> Scena
         metrics=metrics,
         figures=figures,
     )
-    if check_fmus and not ck.problems:
+    if check_fmus:  # the FMU-variable problems too, in the same pass as the file's own
         from .resolve import _read_description, _resolve
 
+        file_problems = list(ck.problems)
         descriptions = {}
         for name, c in comps.items():
             if c.fmu.is_file():
                 descriptions[name] = _read_description(c, ck)
-        if descriptions and not ck.problems:
-            _resolve(scenario, descriptions, ck)
+        if descriptions and len(ck.problems) == len(file_problems):  # every FMU readable
+            try:
+                _resolve(scenario, descriptions, ck)
+            except Exception:  # noqa: BLE001 - the file's own problems left values the resolver cannot use
+                if not file_problems:
+                    raise
     if ck.problems:
         raise ScenarioError(ck.problems)
     return scenario

@@ -135,7 +135,7 @@ elif engine == "robopid":
     from robopid.cosim import simulate
     from robopid.cosim.algorithm import CouplingScheme
     from robopid.cosim.master import Experiment
-    from robopid.ssp import read_ssp
+    from robopid.interop.ssp import read_ssp
     ssp = read_ssp(archive, scheme=CouplingScheme.JACOBI)
     e = ssp.experiment
     marks = {}
@@ -150,7 +150,7 @@ elif engine == "robopid":
 else:
     import fmpy.ssp.simulation as fs
     from fmpy.ssp.ssd import read_ssv
-    from robopid.ssp import PARAMETER_SET_FILE
+    from robopid.interop.ssp import PARAMETER_SET_FILE
     marks, step, free = {}, fs.do_step, fs.free_fmu
     def timed_step(*args):
         marks.setdefault("t0", time.perf_counter())
@@ -180,7 +180,7 @@ def engine_table(fmu_dir, tmp, steps=5000, rounds=5):
 
     Each engine's stepping loop alone is timed (initialization excluded), in a fresh process.
     """
-    from robopid.ssp import export_ssp
+    from robopid.interop.ssp import export_ssp
 
     text = (ROOT / "scenarios" / "paper_fig6.toml").read_text()
     text = text.replace('"../fmus/NeuroArm3Plant.fmu"', f'"{fmu_dir}/BenchPlant.fmu"')

@@ -164,7 +164,7 @@ class _Window:
 
 def case_ssp_ours(ssp: str) -> float:
     from robopid.cosim import CouplingScheme, simulate
-    from robopid.ssp import read_ssp
+    from robopid.interop.ssp import read_ssp
 
     s = read_ssp(ssp)
     import dataclasses
@@ -180,7 +180,7 @@ def case_ssp_fmpy(ssp: str) -> float:
     import fmpy.ssp.simulation as sim
     from fmpy.ssp.ssd import read_ssd
 
-    from robopid.ssp import read_ssp
+    from robopid.interop.ssp import read_ssp
 
     exp = read_ssp(ssp).experiment
     pset = read_ssd(ssp).system.parameterBindings[0].parameterValues[0]
@@ -331,7 +331,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="subprocesses per measurement (median)")
     args = parser.parse_args()
-    from robopid.ssp import export_ssp
+    from robopid.interop.ssp import export_ssp
 
     started = time.perf_counter()
     r = args.repeats

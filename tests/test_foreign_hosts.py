@@ -98,7 +98,7 @@ def arm(neuroarm3_fmus, tmp_path_factory) -> dict:
 @pytest.fixture(scope="session")
 def fig6_ssp(neuroarm3_fmus, tmp_path_factory) -> Path:
     """paper_fig6 (λ = 0.1 s, 1 N.m on joint 1 at 2 s), nominal variant, exported with this session's FMUs."""
-    from robopid.ssp import export_ssp
+    from robopid.interop.ssp import export_ssp
 
     work = tmp_path_factory.mktemp("fig6")
     text = FIG6.read_text()
@@ -457,7 +457,7 @@ _LIBCOSIM_RUN = textwrap.dedent("""
 def test_libcosim_runs_the_exported_archive_with_its_parameters(fig6_ssp, arm, simulate_isolated, tmp_path):
     pytest.importorskip("libcosimpy", reason="libcosim's Python package (pip install libcosimpy)")
     from robopid.cosim.algorithm import CouplingScheme
-    from robopid.ssp import read_ssp
+    from robopid.interop.ssp import read_ssp
 
     steps = 5000
     vrs = [arm["plant"].vr[f"q[{i}]"] for i in (1, 2, 3)]

@@ -1,4 +1,4 @@
-"""SSP export/import (robopid.ssp): schema validity, fmpy's own SSP loop, round trip, errors.
+"""SSP export/import (robopid.interop.ssp): schema validity, fmpy's own SSP loop, round trip, errors.
 
 Every run that instantiates FMUs happens in a subprocess of its own (pythonfmu 0.7: one
 instantiation of a given FMU per process is safe), see ``_child``.  The references are
@@ -41,7 +41,7 @@ _CHILD = textwrap.dedent(
     if case == "fmpy":                      # fmpy's own SSP loop, given the archive's parameter set
         from fmpy.ssp.ssd import read_ssv
         from fmpy.ssp.simulation import simulate_ssp
-        from robopid.ssp import PARAMETER_SET_FILE, read_ssp
+        from robopid.interop.ssp import PARAMETER_SET_FILE, read_ssp
         pset = read_ssv(src, resource=PARAMETER_SET_FILE)
         exp = read_ssp(src).experiment
         r = simulate_ssp(src, start_time=exp.start_s, stop_time=exp.stop_s, step_size=exp.step_size_s,
@@ -49,7 +49,7 @@ _CHILD = textwrap.dedent(
         np.save(out, r)
     elif case in ("fmpy_semantics", "ssp_master"):   # our master on the archive
         from robopid.cosim import simulate
-        from robopid.ssp import read_ssp, simulate_fmpy_semantics
+        from robopid.interop.ssp import read_ssp, simulate_fmpy_semantics
         s = read_ssp(src)
         if case == "fmpy_semantics":
             inputs = [c.destination for c in s.system.connections]
@@ -137,7 +137,7 @@ def test_archive_passes_fmpy_ssd_schema_validation_and_holds_the_fmus(fig6_ssp):
     # the same values for the whole system, names component.variable, in the archive's .ssv (for fmpy)
     from fmpy.ssp.ssd import read_ssv
 
-    from robopid.ssp import PARAMETER_SET_FILE
+    from robopid.interop.ssp import PARAMETER_SET_FILE
 
     whole = read_ssv(str(fig6_ssp), resource=PARAMETER_SET_FILE, validate=True)
     assert whole.name == "+10%"
@@ -159,7 +159,7 @@ def test_archive_passes_fmpy_ssd_schema_validation_and_holds_the_fmus(fig6_ssp):
 
 
 def test_linear_transformation_round_trip(tmp_path):
-    from robopid.ssp import export_ssp, read_ssp
+    from robopid.interop.ssp import export_ssp, read_ssp
 
     text = FIG6.read_text().replace('"../fmus/', f'"{ROOT}/fmus/')
     text = text.replace("[scenario]\n", "[scenario]\nconnect_by_name = false\n", 1)
@@ -227,7 +227,7 @@ def test_jacobi_scenario_differs_from_fmpy_only_by_the_start(tmp_path):
     Documents why the comparison above needs simulate_fmpy_semantics: the controller's first
     torque sees q(0) = q0 with our master and q = 0.0 with fmpy.
     """
-    from robopid.ssp import export_ssp
+    from robopid.interop.ssp import export_ssp
 
     out = export_ssp(_jacobi_scenario(tmp_path), tmp_path / "j.ssp", variant="nominal")
     ours = _child("ssp_master", out, tmp_path / "ours.npy")
@@ -241,12 +241,12 @@ def test_fmpy_container_fmu_agrees_with_our_gauss_seidel(fig6_ssp, tmp_path):
     """fmpy's container of the archive == our master's Gauss-Seidel run of it, to 1e-9.
 
     The container copies connections once after each step in list order (non-feedthrough
-    sources first, see robopid.ssp.container_fmu): for plant -> feedthrough controller -> plant
+    sources first, see robopid.interop.ssp.container_fmu): for plant -> feedthrough controller -> plant
     that is our Gauss-Seidel update, not fmpy's SSP loop.  fmpy's ``simulate_fmu`` records the
     outputs at t_k as row k (like ours), and the container's own time accumulates (the stimulus
     FMU snaps to the grid).
     """
-    from robopid.ssp import container_fmu
+    from robopid.interop.ssp import container_fmu
 
     fmu = container_fmu(fig6_ssp, tmp_path / "container.fmu")
     ref = _child("container", fmu, tmp_path / "container.npy", "5.0")
@@ -277,7 +277,7 @@ def test_cli_run_ssp_writes_results(fig6_ssp, tmp_path):
 
 
 def test_noise_stimulus_and_unknown_variant_are_refused(tmp_path):
-    from robopid.ssp import SspError, export_ssp
+    from robopid.interop.ssp import SspError, export_ssp
 
     with pytest.raises(SspError, match=r"no variant 'nope'.*'nominal'"):
         export_ssp(FIG6, tmp_path / "x.ssp", variant="nope")
@@ -299,7 +299,7 @@ def test_noise_stimulus_and_unknown_variant_are_refused(tmp_path):
 
 
 def test_read_ssp_errors_name_the_file(tmp_path):
-    from robopid.ssp import SspError, read_ssp
+    from robopid.interop.ssp import SspError, read_ssp
 
     with pytest.raises(SspError, match="does not exist"):
         read_ssp(tmp_path / "missing.ssp")
@@ -314,7 +314,7 @@ def test_read_ssp_takes_ssv_files_and_component_bindings(fig6_ssp, tmp_path):
     component.variable), plus one component-level binding, which wins where both bind."""
     import re
 
-    from robopid.ssp import PARAMETER_SET_FILE, read_ssp
+    from robopid.interop.ssp import PARAMETER_SET_FILE, read_ssp
 
     with zipfile.ZipFile(fig6_ssp) as z:
         members = {n: z.read(n) for n in z.namelist()}

@@ -156,7 +156,7 @@ def test_member_names_outside_the_folder_are_refused(neuroarm3_fmus, tmp_path, n
 
 @pytest.fixture(scope="module")
 def fig6_archive(neuroarm3_fmus, tmp_path_factory):
-    from robopid.ssp import export_ssp
+    from robopid.interop.ssp import export_ssp
 
     work = tmp_path_factory.mktemp("untrusted_ssp")
     text = FIG6.read_text()
@@ -177,7 +177,7 @@ def _ssd_edit(pattern, replacement, count=1):
 
 @pytest.mark.parametrize("source", ["/tmp/elsewhere/plant.fmu", "../plant.fmu", "resources/../../plant.fmu"])
 def test_ssp_components_must_come_from_the_archive(fig6_archive, neuroarm3_fmus, tmp_path, source):
-    from robopid.ssp import SspError, read_ssp
+    from robopid.interop.ssp import SspError, read_ssp
 
     archive = _rewrite(fig6_archive, tmp_path / "external.ssp",
                        edit=_ssd_edit(r'source="resources/plant\.fmu"', f'source="{source}"'))
@@ -187,7 +187,7 @@ def test_ssp_components_must_come_from_the_archive(fig6_archive, neuroarm3_fmus,
 
 
 def test_an_external_component_loads_only_when_allowed_and_is_warned(fig6_archive, neuroarm3_fmus, tmp_path):
-    from robopid.ssp import read_ssp
+    from robopid.interop.ssp import read_ssp
 
     real = str(Path(neuroarm3_fmus["plant"]).resolve())
     archive = _rewrite(fig6_archive, tmp_path / "external.ssp",
@@ -198,7 +198,7 @@ def test_an_external_component_loads_only_when_allowed_and_is_warned(fig6_archiv
 
 
 def test_an_ssp_zip_bomb_is_refused(fig6_archive, tmp_path):
-    from robopid.ssp import SspError, read_ssp
+    from robopid.interop.ssp import SspError, read_ssp
 
     bomb = _rewrite(fig6_archive, tmp_path / "bomb.ssp", extra=[("resources/zeros.bin", bytes(32 << 20))])
     with pytest.raises(SspError, match="refusing a possible zip bomb"):
@@ -229,7 +229,7 @@ def _corrupt_member(source: Path, out: Path, member: str) -> Path:
     ("no SSD", None, ("SystemStructure.ssd",), r"no SystemStructure\.ssd in the archive"),
 ])
 def test_bad_ssp_archives_get_a_message_naming_the_fault(fig6_archive, tmp_path, case, edit, drop, message):
-    from robopid.ssp import SspError, read_ssp
+    from robopid.interop.ssp import SspError, read_ssp
 
     archive = _rewrite(fig6_archive, tmp_path / "bad.ssp", drop=drop, edit=_ssd_edit(*edit) if edit else None)
     with pytest.raises(SspError, match=message):
@@ -237,7 +237,7 @@ def test_bad_ssp_archives_get_a_message_naming_the_fault(fig6_archive, tmp_path,
 
 
 def test_a_corrupt_ssp_member_is_named(fig6_archive, tmp_path):
-    from robopid.ssp import SspError, read_ssp
+    from robopid.interop.ssp import SspError, read_ssp
 
     archive = _corrupt_member(fig6_archive, tmp_path / "crc.ssp", "resources/plant.fmu")
     with pytest.raises(SspError, match=r"member 'resources/plant\.fmu' is corrupt \(bad CRC\)"):
@@ -245,7 +245,7 @@ def test_a_corrupt_ssp_member_is_named(fig6_archive, tmp_path):
 
 
 def test_an_ssp_name_cannot_choose_where_results_go(fig6_archive, tmp_path, monkeypatch):
-    from robopid.ssp import run_ssp
+    from robopid.interop.ssp import run_ssp
 
     archive = _rewrite(fig6_archive, tmp_path / "named.ssp",
                        edit=_ssd_edit(r'(<ssd:SystemStructureDescription [^>]*?) name="paper_fig6"',

@@ -20,7 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from robopid.scenario import ScenarioError
-    from robopid.ssp import SspError, export_ssp
+    from robopid.interop.ssp import SspError, export_ssp
 
     try:
         path = export_ssp(args.scenario, args.out, variant=args.variant)

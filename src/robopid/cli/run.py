@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
 def _run_ssp(args: argparse.Namespace) -> int:
     """``robopid run OUT.ssp``: the archive's system with our master (results.csv in --out)."""
     from robopid.cosim.errors import CosimConfigError, CosimError
-    from robopid.ssp import SspError, run_ssp
+    from robopid.interop.ssp import SspError, run_ssp
 
     try:
         apply_archive_options(args)

@@ -8,7 +8,7 @@ from matplotlib import image as mpimg
 from matplotlib.legend import Legend
 
 from robopid.metrics import MetricsError, format_metrics_markdown, metrics_table
-from robopid.plots import plot_joint_responses, plot_signals, plot_torques
+from robopid.reports.plots import plot_joint_responses, plot_signals, plot_torques
 
 LABELS = ["nominal", "+10%", "+20%", "+30%"]
 

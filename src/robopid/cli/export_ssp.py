@@ -19,8 +19,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robopid.scenario import ScenarioError
     from robopid.interop.ssp import SspError, export_ssp
+    from robopid.scenario import ScenarioError
 
     try:
         path = export_ssp(args.scenario, args.out, variant=args.variant)

@@ -153,7 +153,7 @@ def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
     import numpy as np
 
     from robopid.metrics import MetricsError, metrics_table
-    from robopid.plots import plot_joint_responses, plot_torques
+    from robopid.reports.plots import plot_joint_responses, plot_torques
     from robopid.results import columns_of
 
     scenario = resolved.scenario

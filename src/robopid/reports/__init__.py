@@ -1,1 +1,1 @@
-"""Reports of a run: the summary (summary.md); figures are in robopid.plots."""
+"""Reports of a run: the summary (summary.md) and the figures (plots)."""

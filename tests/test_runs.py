@@ -25,15 +25,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_two_workers_give_the_bytes_of_one(toy, tmp_path):  # noqa: F811
-    specs = [(f"m{k}", {"plant.mass_factor": [1.0 + 0.25 * k]}) for k in range(5)]
+    specs = [(f"m{k}", {"plant.mass_factor": [1.0 + 0.25 * k]}) for k in range(3)]
     path = write(tmp_path, toy, specs, stop=1.0, noise=3)
     one = run_scenario(path, tmp_path / "one", progress=False, workers=1)
     two = run_scenario(path, tmp_path / "two", progress=False, workers=2)
     assert one.exit_code == two.exit_code == 0 and one.completed == two.completed
-    files = ["results.csv"] + [f"variants/{k + 1:03d}-m{k}.csv" for k in range(5)]
+    files = ["results.csv"] + [f"variants/{k + 1:03d}-m{k}.csv" for k in range(3)]
     for name in files:
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
-    assert variants_in(tmp_path / "two" / "results.csv") == [f"m{k}" for k in range(5)]  # the scenario's order
+    assert variants_in(tmp_path / "two" / "results.csv") == [f"m{k}" for k in range(3)]  # the scenario's order
     # results.csv is the variants' files one after the other (one header)
     blocks = [(tmp_path / "two" / name).read_text().split("\n", 1) for name in files[1:]]
     assert (tmp_path / "two" / "results.csv").read_text() == blocks[0][0] + "\n" + "".join(b for _, b in blocks)

@@ -413,6 +413,22 @@ def _deduce_step_time(stimuli: Sequence[StimulusSpec], signal_input: str = "q_re
     return times
 
 
+def _per_joint_numbers(t: Mapping, key: str, p: str, ck: _Checker, joints, expected: str):
+    """``t[key]``: a number, or an array of numbers (one per joint of ``joints``); None when absent
+    or after a problem."""
+    value = t.get(key)
+    if value is None:
+        return None
+    if _is_number(value):
+        return float(value)
+    if isinstance(value, list) and value and all(_is_number(e) for e in value):
+        if joints is not None and len(value) != len(joints):
+            ck.add(f"{p}.{key}", f"{len(value)} values for {len(joints)} joints {list(joints)}")
+        return tuple(float(e) for e in value)
+    ck.add(f"{p}.{key}", f"expected {expected}, got {value!r}")
+    return None
+
+
 def _parse_metrics(doc, ck: _Checker, stimuli) -> MetricsSpec:
     t = ck.get(doc, "metrics", "", "table", default={}) or {}
     p = "metrics"
@@ -424,18 +440,8 @@ def _parse_metrics(doc, ck: _Checker, stimuli) -> MetricsSpec:
             joints = None
         else:
             joints = tuple(joints)
-    reference = t.get("reference")
-    if reference is not None:
-        if _is_number(reference):
-            reference = float(reference)
-        elif isinstance(reference, list) and reference and all(_is_number(e) for e in reference):
-            reference = tuple(float(e) for e in reference)
-            if joints is not None and len(reference) != len(joints):
-                ck.add(f"{p}.reference", f"{len(reference)} values for {len(joints)} joints {list(joints)}")
-        else:
-            ck.add(f"{p}.reference", f"expected a number or an array of numbers, got {reference!r}")
-            reference = None
-    else:
+    reference = _per_joint_numbers(t, "reference", p, ck, joints, "a number or an array of numbers")
+    if "reference" not in t:
         deduced = _deduce_reference(stimuli)
         if deduced:
             want = joints or tuple(sorted(deduced))
@@ -445,18 +451,8 @@ def _parse_metrics(doc, ck: _Checker, stimuli) -> MetricsSpec:
             else:
                 reference = tuple(deduced[j] for j in want)
                 joints = tuple(want)
-    step_time = t.get("step_time")
-    if step_time is not None:
-        if _is_number(step_time):
-            step_time = float(step_time)
-        elif isinstance(step_time, list) and step_time and all(_is_number(e) for e in step_time):
-            step_time = tuple(float(e) for e in step_time)
-            if joints is not None and len(step_time) != len(joints):
-                ck.add(f"{p}.step_time", f"{len(step_time)} values for {len(joints)} joints {list(joints)}")
-        else:
-            ck.add(f"{p}.step_time", f"expected a time in s or an array of them, got {step_time!r}")
-            step_time = None
-    else:
+    step_time = _per_joint_numbers(t, "step_time", p, ck, joints, "a time in s or an array of them")
+    if "step_time" not in t:
         deduced = _deduce_step_time(stimuli)
         if deduced and joints is not None:
             step_time = tuple(deduced.get(j, 0.0) for j in joints)

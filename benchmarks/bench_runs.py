@@ -28,8 +28,10 @@ sys.path.insert(0, str(ROOT / "src"))
 class _StepClock:
     """Observer: the time from the first step to the end of the simulation."""
 
+    t0 = None
+
     def step_complete(self, step_index, time_s):
-        if step_index == 0:
+        if self.t0 is None:  # the first step done: from here on, stepping only
             self.t0 = time.perf_counter()
 
     def simulation_complete(self, results):
@@ -63,7 +65,7 @@ def main() -> int:
         scenario = tmp / "paper_fig6.toml"
         scenario.write_text(text.replace('"../fmus/', f'"{(tmp / "fmus").as_posix()}/'))
         labels = ["nominal", "+10%", "+20%", "+30%"]
-        stepping = [stepping_time_s(scenario, label) for label in labels for _ in range(1)]
+        stepping = [stepping_time_s(scenario, label) for label in labels]
         walls: dict[int, list[float]] = {1: [], 2: []}
         outputs = {}
         for k in range(args.repeats):

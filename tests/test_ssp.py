@@ -277,6 +277,26 @@ def test_cli_run_ssp_writes_results(fig6_ssp, tmp_path):
     assert list(runs) == ["+10%"]
     res = runs["+10%"]
     assert abs(res.time[-1] - 5.0) < 1e-12 and "plant.q[1]" in res.names
+    # the same summary, metrics and figures as the scenario run of that variant (issue #13)
+    from robopid.runs import run_scenario
+
+    text = FIG6.read_text()
+    head, variants = text.split("[[variants]]", 1)[0], "[[variants]]" + text.split("[[variants]]", 1)[1]
+    plus10 = next(v for v in variants.split("[[variants]]") if 'label = "+10%"' in v)
+    rest = variants[variants.index("[metrics]"):]
+    toml = tmp_path / "fig6_plus10.toml"
+    toml.write_text(head + "[[variants]]" + plus10.split("[metrics]")[0] + rest)
+    report = run_scenario(toml, tmp_path / "toml", progress=False, workers=1)
+    assert report.exit_code == 0, report.failures
+
+    def table(folder):
+        return [line for line in (folder / "summary.md").read_text().splitlines() if line.startswith("| +10% |")]
+
+    assert len(table(tmp_path / "toml")) == 3 and table(tmp_path / "out") == table(tmp_path / "toml")
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "## Controller tuning" in summary and "| 0.1 | 100 | 250 | 15 | 0.025 |" in summary
+    for png in ("responses.png", "torques.png"):
+        assert (tmp_path / "out" / png).stat().st_size > 10_000 and f"![{png[:-4]}]({png})" in summary
 
 
 def test_noise_stimulus_and_unknown_variant_are_refused(tmp_path):

@@ -10,13 +10,19 @@ from robopid.scenario.resolve import ResolvedScenario
 
 def tuning_lines(resolved: ResolvedScenario) -> list[str]:
     """Gains, Ms and Mn for every distinct controller λ of the variants (markdown lines)."""
-    from robopid.markdown import md_cell
-
     lambdas: dict[float, list[str]] = {}
     for label, comps in resolved.parameters.items():
         for name, values in comps.items():
             if "lambda" in values and _is_number(values["lambda"]):
                 lambdas.setdefault(float(values["lambda"]), []).append(label)
+    return tuning_table(lambdas, resolved.scenario.experiment.step)
+
+
+def tuning_table(lambdas: dict, h: float) -> list[str]:
+    """Markdown lines: gains, Ms (ideal and sampled at the step ``h``, s) and Mn for each λ of
+    ``lambdas`` ({λ in s: [variant labels]})."""
+    from robopid.markdown import md_cell
+
     if not lambdas:
         return []
     try:
@@ -24,7 +30,6 @@ def tuning_lines(resolved: ResolvedScenario) -> list[str]:
         from robopid.control.tuning import lambda_tuning
     except ImportError as exc:  # pragma: no cover - the control package is part of robopid
         return [f"(controller gains unavailable: {exc})"]
-    h = resolved.scenario.experiment.step
     lines = ["| λ (s) | kp (1/s²) | ki (1/s³) | kd (1/s) | Tf (s) | Ms ideal | Ms sampled at h | Mn = kd/Tf (1/s²) "
              "| variants |", "|---|---|---|---|---|---|---|---|---|"]
     for lam, labels in sorted(lambdas.items(), reverse=True):
@@ -152,20 +157,30 @@ def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
     """
     import numpy as np
 
+    scenario = resolved.scenario
+    unstable = {label: why for label, why in sampled_loop_instability(resolved).items()
+                if any(label == lab for lab, _ in ordered)}
+    for label, results in ordered:
+        if not np.all(np.isfinite(results.values)) and label not in unstable:
+            unstable[label] = "the recorded signals are not finite (the response diverged)"
+    units, torque_units = metric_units(resolved)
+    rows, paths, problems = metrics_and_figures(ordered, scenario.metrics, scenario.figures, scenario.name, out_dir,
+                                                units=units, torque_units=torque_units, figures=figures)
+    return rows, paths, problems, unstable
+
+
+def metrics_and_figures(ordered, spec, options, name: str, out_dir, *, units=None, torque_units=None,
+                        figures: bool = True):
+    """Metrics rows and the figures (responses.png, torques.png in ``out_dir``) of ``[(label,
+    Results)]`` for a metrics spec and a figures spec (robopid.scenario.model); a scenario run and
+    an SSP run share it. Returns (rows, figure paths, {"metrics: ...": message})."""
     from robopid.metrics import MetricsError, metrics_table
     from robopid.reports.plots import plot_joint_responses, plot_torques
     from robopid.results import columns_of
 
-    scenario = resolved.scenario
-    spec = scenario.metrics
     rows: list = []
     paths: list = []
     problems: dict = {}
-    by_analysis = sampled_loop_instability(resolved)
-    unstable = {label: why for label, why in by_analysis.items() if any(label == lab for lab, _ in ordered)}
-    for label, results in ordered:
-        if not np.all(np.isfinite(results.values)) and label not in unstable:
-            unstable[label] = "the recorded signals are not finite (the response diverged)"
     has_torque = any(n.startswith(spec.torque + "[") for n in ordered[0][1].names)
     if spec.reference is not None:
         for label, results in ordered:
@@ -177,11 +192,9 @@ def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
             except MetricsError as exc:
                 problems[f"metrics: {label}"] = str(exc)
     if not figures:  # an interrupted run leaves quickly
-        return rows, paths, problems, unstable
+        return rows, paths, problems
     columns = columns_of(ordered)
-    units, torque_units = metric_units(resolved)
-    options = scenario.figures
-    title = options.title or scenario.name
+    title = options.title or name
     try:
         if options.responses:
             path = out_dir / "responses.png"
@@ -196,7 +209,7 @@ def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
             paths.append(path)
     except MetricsError as exc:
         problems["metrics: figures"] = str(exc)
-    return rows, paths, problems, unstable
+    return rows, paths, problems
 
 
 # ----------------------------------------------------------------------------- joint limits

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -135,7 +136,7 @@ def export_ssp(scenario, out, variant: str | None = None) -> Path:
         if dynamic:
             descriptions = {**descriptions, STIMULUS_COMPONENT: stim_desc}
         ssd = _ssd_xml(sc.name, system, descriptions, connections, bindings, experiment, record,
-                       sc.record.every, stim_desc if dynamic else None, label)
+                       sc.record.every, stim_desc if dynamic else None, label, report=_report_json(sc))
         tmp_out = out.with_name(out.name + ".tmp")
         with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("SystemStructure.ssd", ssd)
@@ -182,7 +183,24 @@ def _ssv_xml(label: str, bindings: dict) -> str:
             + head.replace("<ssv:ParameterSet", f'<ssv:ParameterSet xmlns:ssv="{_NS["ssv"]}"', 1) + ">" + rest)
 
 
-def _ssd_xml(name, system, descriptions, connections, bindings, experiment, record, every, stim_desc, label) -> str:
+def _report_json(scenario) -> str:
+    """The scenario's [metrics] and [figures] as JSON, for ``robopid run X.ssp`` to report like a
+    scenario run (robopid annotation attribute ``report``)."""
+    import dataclasses
+
+    def plain(value):
+        if isinstance(value, dict):
+            return {str(k): plain(v) for k, v in value.items()}
+        if isinstance(value, (tuple, list)):
+            return [plain(v) for v in value]
+        return value
+
+    return json.dumps({"metrics": plain(dataclasses.asdict(scenario.metrics)),
+                       "figures": plain(dataclasses.asdict(scenario.figures))}, separators=(",", ":"))
+
+
+def _ssd_xml(name, system, descriptions, connections, bindings, experiment, record, every, stim_desc, label,
+             report: str = "") -> str:
     comps = [(c.name, f"resources/{c.name}.fmu", descriptions[c.name]) for c in system.components]
     if stim_desc is not None:
         comps.append((STIMULUS_COMPONENT, f"resources/{_STIM_MODEL}.fmu", stim_desc))
@@ -258,7 +276,8 @@ def _ssd_xml(name, system, descriptions, connections, bindings, experiment, reco
         f'    <ssd:Annotations>\n      <ssc:Annotation type="{_ANNOTATION_TYPE}">'
         f'<robopid:Experiment xmlns:robopid="{_NS_ROBOPID}" stepSize="{experiment.step_size_s!r}" '
         f'algorithm="{scheme}" variant={quoteattr(label)} recordEvery="{int(every)}" '
-        f'parameterSet="{PARAMETER_SET_FILE}" record={quoteattr(rec)}/></ssc:Annotation>\n'
+        f'parameterSet="{PARAMETER_SET_FILE}" record={quoteattr(rec)}'
+        + (f" report={quoteattr(report)}" if report else "") + '/></ssc:Annotation>\n'
         # libcosim's fixed-step master: it reads the step from here (a Jacobi scheme)
         f'      <ssc:Annotation type="com.opensimulationplatform"><osp:Algorithm>'
         f'<osp:FixedStepAlgorithm baseStepSize="{experiment.step_size_s!r}"/></osp:Algorithm></ssc:Annotation>\n'

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import atexit
+import json
 import math
 import shutil
 import tempfile
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .common import _ANNOTATION_TYPE, _NS, _NS_OSP, _NS_ROBOPID, SspError
@@ -28,6 +29,8 @@ class SspSystem:
     experiment: object
     record: tuple[str, ...] | None
     record_every: int
+    #: The exporting scenario's [metrics] and [figures] (robopid archives; {} otherwise).
+    report: dict = field(default_factory=dict)
 
 
 _extract_dirs: list[str] = []
@@ -219,6 +222,7 @@ def read_ssp(path, step_size_s: float | None = None, scheme=None, allow_external
                                               f"{c.endElement}.{c.endConnector}", gain=gain, offset=offset))
 
     start, stop, step, algorithm, record, every, variant = 0.0, 1.0, None, None, None, 1, ssd.name
+    report: dict = {}
     exp = root.find("ssd:DefaultExperiment", _NS)
     if exp is not None:
         start = _attribute(path, exp, "startTime", float, "a time in s", default="0.0")
@@ -232,6 +236,11 @@ def read_ssp(path, step_size_s: float | None = None, scheme=None, allow_external
                 raise SspError(f"{path}: {_ANNOTATION_TYPE} recordEvery = {every}; expected a whole number >= 1")
             record = tuple(ann.get("record", "").split()) or None
             variant = ann.get("variant", variant)
+            if ann.get("report"):
+                try:
+                    report = json.loads(ann.get("report"))
+                except ValueError:
+                    raise SspError(f"{path}: {_ANNOTATION_TYPE} report is not JSON") from None
         osp = exp.find(f"ssd:Annotations/ssc:Annotation[@type='com.opensimulationplatform']/"
                        f"{{{_NS_OSP}}}Algorithm/{{{_NS_OSP}}}FixedStepAlgorithm", _NS)
         if step is None and osp is not None and osp.get("baseStepSize"):
@@ -253,7 +262,7 @@ def read_ssp(path, step_size_s: float | None = None, scheme=None, allow_external
         raise SspError(f"{path}: coupling algorithm {scheme!r}; expected one of "
                        f"{', '.join(s.value for s in CouplingScheme)}") from None
     return SspSystem(ssd.name, variant, System(components, connections),
-                     Experiment(start, stop, step, scheme), record, every)
+                     Experiment(start, stop, step, scheme), record, every, report if isinstance(report, dict) else {})
 
 
 

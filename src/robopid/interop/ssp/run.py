@@ -84,14 +84,62 @@ def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: b
         if partial.exists():
             partial.unlink()  # stale, from an earlier run into this folder
         written = write_results_csv(out / "results.csv", {ssp.variant: results})
-        _write_ssp_summary(out, path, ssp, "completed", results)
+        _write_ssp_summary(out, path, ssp, "completed", results, report=_report(ssp, results, out))
         return written
     finally:
         lock.__exit__(None, None, None)
 
 
-def _write_ssp_summary(out: Path, path, ssp, status: str, rows) -> None:
-    """``summary.md`` of an SSP run: the archive, the experiment, how the run ended, what is kept."""
+def _lambdas(ssp) -> dict:
+    """{λ in s: [variant]} of the components that set a ``lambda`` parameter; and {λ: step h, s}."""
+    found, steps = {}, {}
+    for component in ssp.system.components:
+        value = dict(component.parameters).get("lambda")
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            found.setdefault(float(value), []).append(ssp.variant)
+            steps[float(value)] = ssp.experiment.step_size_s * component.step_multiple
+    return found, steps
+
+
+def _report(ssp, results, out: Path) -> dict:
+    """Metrics, figures, tuning and stability of a completed SSP run, as a scenario run reports
+    them (robopid.profiles.robot_pid), from the exporting scenario's [metrics] and [figures]."""
+    import math
+
+    from robopid.control.analysis import max_sensitivity
+    from robopid.control.tuning import lambda_tuning
+    from robopid.errors import RobopidError
+    from robopid.profiles.robot_pid import metrics_and_figures, tuning_table
+    from robopid.scenario.model import FiguresSpec, MetricsSpec
+
+    spec = ssp.report.get("metrics", {})
+    try:
+        metrics = MetricsSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()
+                                 if k in MetricsSpec.__dataclass_fields__})
+        if isinstance(metrics.step_time, dict):
+            metrics = MetricsSpec(**{**metrics.__dict__, "step_time": {int(k): v for k, v in metrics.step_time.items()}})
+        figures = FiguresSpec(**{k: v for k, v in ssp.report.get("figures", {}).items()
+                                 if k in FiguresSpec.__dataclass_fields__})
+    except (TypeError, ValueError) as exc:
+        return {"problems": {"metrics: report": f"the archive's report annotation cannot be used: {exc}"}}
+    rows, paths, problems = metrics_and_figures([(ssp.variant, results)], metrics, figures, ssp.name, out)
+    lambdas, steps = _lambdas(ssp)
+    unstable = {}
+    for lam, h in steps.items():
+        try:
+            if not math.isfinite(max_sensitivity(lambda_tuning(lam), h)):
+                unstable[ssp.variant] = (f"λ = {lam:g} s sampled at h = {h:g} s: the sampled loop is unstable by the "
+                                         "analysis (Ms = ∞)")
+        except RobopidError:
+            pass
+    h = ssp.experiment.step_size_s
+    return {"rows": rows, "figures": paths, "problems": problems, "tuning": tuning_table(lambdas, h),
+            "unstable": unstable, "metrics": metrics}
+
+
+def _write_ssp_summary(out: Path, path, ssp, status: str, rows, report=None) -> None:
+    """``summary.md`` of an SSP run: the archive, the experiment, how the run ended, what is kept;
+    for a completed run the same tuning, stability, metrics and figures as a scenario run."""
     from robopid.files import write_text_atomic as _write_text_atomic
     from robopid.markdown import md_code, md_line
 
@@ -105,4 +153,22 @@ def _write_ssp_summary(out: Path, path, ssp, status: str, rows) -> None:
         lines += ["", ("Rows recorded before that are in `partial.csv` (t = "
                        f"{float(rows.time[0]):g} … {last:g} s); missing: t > {last:g} s. `results.csv` is not written."
                        if last is not None else "Nothing was recorded; `results.csv` is not written.")]
+    report = report or {}
+    if report.get("unstable"):
+        lines += ["", "## Stability", "", "**UNSTABLE** variants (their metrics describe a diverging response):", ""]
+        lines += [f"- {md_code(label)}: {md_line(why)}" for label, why in report["unstable"].items()]
+    if report.get("tuning"):
+        lines += ["", "## Controller tuning (eq 25), Ms (eq 27), Mn (eq 26)", ""] + report["tuning"]
+    if report.get("rows"):
+        from robopid.metrics import format_metrics_markdown
+
+        m = report["metrics"]
+        lines += ["", "## Metrics", "", f"Signal `{m.signal}[i]`, torque `{m.torque}[i]`, band ±{100 * m.tolerance:g} % "
+                  "of the step" + (f", disturbance at t = {m.disturbance_time:g} s" if m.disturbance_time is not None
+                                   else "") + ". Times in s from the set-point step; 'not settled': still outside the "
+                  "band at the end of the window.", "", format_metrics_markdown(report["rows"])]
+    for key, message in report.get("problems", {}).items():
+        lines.append(f"- {md_line(key)}: {md_line(message)}")
+    if report.get("figures"):
+        lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in report["figures"]]
     _write_text_atomic(out / "summary.md", "\n".join(lines) + "\n")

@@ -286,3 +286,60 @@ def test_default_fmu_names_derive_from_the_file():
     assert default_fmu_name("/x/my-arm_v2.urdf.xacro") == "MyArmV2"
     assert default_fmu_name("neuroarm3") == "NeuroArm3"
     assert default_fmu_name("3dof.urdf") == "Robot3dof"
+
+
+def _import_closure(roots) -> set:
+    """Package files (relative to src/robopid) the modules ``roots`` import, transitively: every
+    ``import robopid...`` / ``from .x import y`` in the file, at module level or in a function,
+    the packages' ``__init__`` files, and robopid module names given as string constants (the
+    slaves' preload lists)."""
+    import ast
+
+    src = Path(__file__).resolve().parents[1] / "src" / "robopid"
+
+    def file_of(module):
+        path = src.joinpath(*module.split(".")[1:])
+        for candidate in (path / "__init__.py", path.with_suffix(".py")):
+            if candidate.is_file():
+                return candidate
+        return None
+
+    seen, todo = set(), list(roots) + ["robopid"]
+    while todo:
+        module = todo.pop()
+        path = file_of(module)
+        if path is None or path in seen:
+            continue
+        seen.add(path)
+        parts = module.split(".")
+        todo += [".".join(parts[:k]) for k in range(1, len(parts))]
+        package = list(path.relative_to(src.parent).with_suffix("").parts[:-1])
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                todo += [a.name for a in node.names if a.name.startswith("robopid")]
+            elif isinstance(node, ast.ImportFrom):
+                base = package[: len(package) - node.level + 1] if node.level else []
+                name = ".".join(base + ([node.module] if node.module else []))
+                if name.startswith("robopid"):
+                    todo += [name] + [f"{name}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value.startswith("robopid."):
+                todo.append(node.value)
+    return {path.relative_to(src).as_posix() for path in seen}
+
+
+def test_an_fmu_carries_exactly_the_slaves_import_closure(neuroarm3_fmus):
+    """Issue #13: the explicit list of shipped files equals the import closure of the slaves, and
+    a built FMU carries those files and no others (no builder, no analysis, no shim source)."""
+    import zipfile
+
+    from robopid.fmu.shipped import SHIPPED_FILES, SLAVE_MODULES
+
+    closure = _import_closure(SLAVE_MODULES)
+    listed = set(SHIPPED_FILES) - {"py.typed"}
+    assert closure == listed, (f"import closure minus the list: {sorted(closure - listed)}; "
+                               f"list minus the closure: {sorted(listed - closure)}")
+    with zipfile.ZipFile(neuroarm3_fmus["plant"]) as archive:
+        carried = {n[len("resources/robopid/"):] for n in archive.namelist()
+                   if n.startswith("resources/robopid/") and not n.endswith("/")}
+    assert carried == set(SHIPPED_FILES)
+    assert "fmu/builder.py" not in carried and "fmu/status_shim.c" not in carried and "scenario/parse.py" not in carried

@@ -117,8 +117,8 @@ def test_a_zip_bomb_fmu_is_refused_before_anything_is_extracted(neuroarm3_fmus, 
 
 def test_size_and_member_limits_name_the_file_and_the_limit(neuroarm3_fmus, tmp_path, monkeypatch):
     plant = neuroarm3_fmus["plant"]
-    with pytest.raises(Refused, match=r"unpacks to more than 1 MiB"):
-        _check(plant, ExtractLimits(max_total_bytes=1 << 20))
+    with pytest.raises(Refused, match=r"unpacks to more than 0.25 MiB"):  # a real FMU unpacks to ~0.9 MiB
+        _check(plant, ExtractLimits(max_total_bytes=1 << 18))
     with pytest.raises(Refused, match=r"has \d+ members, more than 5"):
         _check(plant, ExtractLimits(max_members=5))
     _check(plant)  # the defaults take a real FMU

@@ -29,13 +29,12 @@ from ..files import publish_zip
 from .model_description import rewrite_fmu
 from .python_record import RECORD_NAME, PythonRecordError, running_python_record
 from .robot_json import chain_to_dict, chain_to_json, joint_summary
+from .shipped import (
+    SHIPPED_FILES,  # the robopid files an FMU carries (docs/architecture.md)
+)
 from .slave_base import ROBOT_FILE, requirements_txt
 from .variables import controller_variables, engine_plant_variables, plant_variables
 
-#: The robopid modules an FMU carries (relative to the package directory).
-#: ``engines`` is in every FMU: all robopid FMUs of a process share the first one's ``robopid``
-#: package, so an engine plant must find its modules in a controller's copy too.
-PACKAGE_PARTS = ("__init__.py", "errors.py", "py.typed", "dynamics", "control", "fmu", "engines")
 #: Model names of the built-in robots' FMUs: robot name -> FMU name prefix.
 BUILTIN_PREFIX = {"neuroarm3": "NeuroArm3", "neuroarm6": "NeuroArm6"}
 #: DefaultExperiment of every FMU: (startTime, stopTime, stepSize), s (the paper's scenario).
@@ -194,16 +193,13 @@ def _check_name(name: str) -> str:
 
 
 def _copy_package(dest: Path) -> None:
+    """Copy exactly :data:`SHIPPED_FILES` into ``dest/robopid``."""
     src = Path(__file__).resolve().parent.parent
     target = dest / "robopid"
     target.mkdir()
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc")
-    for part in PACKAGE_PARTS:
-        path = src / part
-        if path.is_dir():
-            shutil.copytree(path, target / part, ignore=ignore)
-        elif path.exists():
-            shutil.copy2(path, target / part)
+    for name in SHIPPED_FILES:
+        (target / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src / name, target / name)
 
 
 def _code_key(package: Path) -> str:

@@ -68,16 +68,23 @@ def apply_archive_options(args) -> None:
         os.environ["ROBOPID_MAX_MEMORY_MB"] = repr(float(args.max_memory_mb))  # the variant processes too
 
 
+def _options_applied(args) -> bool:
+    """Apply the archive and memory limits of ``args``; False (a one-line message) for a bad value."""
+    try:
+        apply_archive_options(args)
+    except ValueError as exc:
+        print(f"{PROG} run: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def run_from_args(args) -> int:
     """Implementation of ``robopid run`` for parsed arguments (see `configure_run_parser`)."""
     from robopid import interrupts
     from robopid.metrics import format_metrics_markdown
     from robopid.untrusted import safe_path_component
 
-    try:
-        apply_archive_options(args)
-    except ValueError as exc:
-        print(f"robopid run: {exc}", file=sys.stderr)
+    if not _options_applied(args):
         return 2
     try:
         if args.workers is not None and args.workers < 1:
@@ -131,10 +138,7 @@ def _run_ssp(args: argparse.Namespace) -> int:
     from robopid.cosim.errors import CosimConfigError, CosimError
     from robopid.interop.ssp import SspError, run_ssp
 
-    try:
-        apply_archive_options(args)
-    except ValueError as exc:
-        print(f"{PROG} run: {exc}", file=sys.stderr)
+    if not _options_applied(args):
         return 2
     from robopid import interrupts
 

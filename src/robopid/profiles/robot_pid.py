@@ -11,10 +11,8 @@ from robopid.scenario.resolve import ResolvedScenario
 def tuning_lines(resolved: ResolvedScenario) -> list[str]:
     """Gains, Ms and Mn for every distinct controller λ of the variants (markdown lines)."""
     lambdas: dict[float, list[str]] = {}
-    for label, comps in resolved.parameters.items():
-        for name, values in comps.items():
-            if "lambda" in values and _is_number(values["lambda"]):
-                lambdas.setdefault(float(values["lambda"]), []).append(label)
+    for label, (_, lam) in _controller_lambdas(resolved).items():
+        lambdas.setdefault(lam, []).append(label)
     return tuning_table(lambdas, resolved.scenario.experiment.step)
 
 
@@ -69,24 +67,32 @@ def _controller_lambdas(resolved: ResolvedScenario) -> dict:
 def sampled_loop_instability(resolved: ResolvedScenario) -> dict:
     """{variant label: why}: the variants whose loop, sampled at the controller's communication
     step, is unstable by the analysis (Ms = inf, robopid.control.analysis.max_sensitivity)."""
+    scenario = resolved.scenario
+    unstable = {}
+    for label, (component, lam) in _controller_lambdas(resolved).items():
+        multiple = scenario.components[component].step_multiple if component in scenario.components else 1
+        why = sampled_loop_unstable(lam, scenario.experiment.step * multiple)
+        if why:
+            unstable[label] = why
+    return unstable
+
+
+def sampled_loop_unstable(lam: float, h: float) -> str:
+    """Why the λ-tuned loop sampled at the step ``h`` (s) is unstable by the analysis (Ms = inf),
+    or "" when it is stable (or λ is not a valid time constant)."""
     import math
 
     from robopid.control.analysis import max_sensitivity
     from robopid.control.tuning import lambda_tuning
 
-    scenario = resolved.scenario
-    unstable = {}
-    for label, (component, lam) in _controller_lambdas(resolved).items():
-        multiple = scenario.components[component].step_multiple if component in scenario.components else 1
-        h = scenario.experiment.step * multiple
-        try:
-            ms = max_sensitivity(lambda_tuning(lam), h)
-        except RobopidError:
-            continue
-        if not math.isfinite(ms):
-            unstable[label] = (f"λ = {lam:g} s sampled at h = {h:g} s: the sampled loop is unstable by the analysis "
-                               f"(Ms = ∞; it needs λ ≳ {_stable_lambda(h):.3g} s at this step)")
-    return unstable
+    try:
+        ms = max_sensitivity(lambda_tuning(lam), h)
+    except RobopidError:
+        return ""
+    if math.isfinite(ms):
+        return ""
+    return (f"λ = {lam:g} s sampled at h = {h:g} s: the sampled loop is unstable by the analysis "
+            f"(Ms = ∞; it needs λ ≳ {_stable_lambda(h):.3g} s at this step)")
 
 
 def _stable_lambda(h: float) -> float:
@@ -149,10 +155,11 @@ def metric_units(resolved: ResolvedScenario) -> tuple:
     return units, torque_units
 
 
-def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
+def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True, units=None):
     """Metrics rows, figures, problems and unstable variants of the completed variants
     ``[(label, Results)]`` (in the scenario's order).
 
+    ``units``: (signal units, torque units) when the caller has them (:func:`metric_units`).
     Returns (rows, figure paths, {"metrics: ...": message}, {label: why unstable}).
     """
     import numpy as np
@@ -163,7 +170,7 @@ def analyse(resolved: ResolvedScenario, ordered, out_dir, figures: bool = True):
     for label, results in ordered:
         if not np.all(np.isfinite(results.values)) and label not in unstable:
             unstable[label] = "the recorded signals are not finite (the response diverged)"
-    units, torque_units = metric_units(resolved)
+    units, torque_units = metric_units(resolved) if units is None else units
     rows, paths, problems = metrics_and_figures(ordered, scenario.metrics, scenario.figures, scenario.name, out_dir,
                                                 units=units, torque_units=torque_units, figures=figures)
     return rows, paths, problems, unstable

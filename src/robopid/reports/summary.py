@@ -32,9 +32,10 @@ def _times(step_time) -> str:
 
 def summary_markdown(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path, resumed=(),
                      interrupted: str | None = None, partial_csv: Path | None = None, interrupted_by: str = "SIGINT",
-                     *, interrupted_variants=(), unstable=None, warnings=()) -> str:
+                     *, interrupted_variants=(), unstable=None, warnings=(), units=None, torque_units=None) -> str:
     """summary.md of a run: ``rows`` metrics rows, ``failures`` {label: message}, ``completed``
-    labels, ``figures`` paths, ``unstable`` {label: why}, ``warnings`` of the checks before the run."""
+    labels, ``figures`` paths, ``unstable`` {label: why}, ``warnings`` of the checks before the run,
+    ``units`` / ``torque_units`` {joint: unit} of the metrics table (None: rad, N·m)."""
     from robopid.markdown import md_code, md_line
     from robopid.metrics import format_metrics_markdown
 
@@ -102,9 +103,6 @@ def summary_markdown(resolved: ResolvedScenario, rows, failures, completed, figu
                        "'not settled': still outside the band at the end of the window (no steady-state error then); "
                        "'not reached': 90 % of the step (rise) or the band after the disturbance (recovery) not "
                        "reached by the end of the window.")
-        from robopid.profiles.robot_pid import metric_units
-
-        units, torque_units = metric_units(resolved)
         lines += ["", format_metrics_markdown(rows, units=units, torque_units=torque_units)]
     else:
         lines.append("No metrics (no completed variant, or no reference values).")

@@ -259,14 +259,14 @@ def _report(resolved, store, ordered, failures, resumed, interrupted, interrupte
     units, torque_units = robot_pid.metric_units(resolved)
     if ordered:
         rows, figures, problems, unstable = robot_pid.analyse(resolved, ordered, store.out_dir,
-                                                             figures=not interrupted)
+                                                             figures=not interrupted, units=(units, torque_units))
         failures.update(problems)
     summary = store.out_dir / "summary.md"
     interrupted_label = interrupted[0] if interrupted else None
     write_text_atomic(summary, summary_markdown(
         resolved, rows, failures, [label for label, _ in ordered], figures, store.out_dir, resumed,
         interrupted_label, partial_path, interrupted_by, interrupted_variants=tuple(interrupted), unstable=unstable,
-        warnings=warnings))
+        warnings=warnings, units=units, torque_units=torque_units))
     return RunReport(
         out_dir=store.out_dir, results_csv=results_path, summary_md=summary, figures=tuple(figures),
         metrics=tuple(rows), completed=tuple(label for label, _ in ordered), failures=_frozen(failures),

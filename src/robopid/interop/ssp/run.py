@@ -104,12 +104,12 @@ def _lambdas(ssp) -> dict:
 def _report(ssp, results, out: Path) -> dict:
     """Metrics, figures, tuning and stability of a completed SSP run, as a scenario run reports
     them (robopid.profiles.robot_pid), from the exporting scenario's [metrics] and [figures]."""
-    import math
 
-    from robopid.control.analysis import max_sensitivity
-    from robopid.control.tuning import lambda_tuning
-    from robopid.errors import RobopidError
-    from robopid.profiles.robot_pid import metrics_and_figures, tuning_table
+    from robopid.profiles.robot_pid import (
+        metrics_and_figures,
+        sampled_loop_unstable,
+        tuning_table,
+    )
     from robopid.scenario.model import FiguresSpec, MetricsSpec
 
     spec = ssp.report.get("metrics", {})
@@ -126,12 +126,9 @@ def _report(ssp, results, out: Path) -> dict:
     lambdas, steps = _lambdas(ssp)
     unstable = {}
     for lam, h in steps.items():
-        try:
-            if not math.isfinite(max_sensitivity(lambda_tuning(lam), h)):
-                unstable[ssp.variant] = (f"λ = {lam:g} s sampled at h = {h:g} s: the sampled loop is unstable by the "
-                                         "analysis (Ms = ∞)")
-        except RobopidError:
-            pass
+        why = sampled_loop_unstable(lam, h)
+        if why:
+            unstable[ssp.variant] = why
     h = ssp.experiment.step_size_s
     return {"rows": rows, "figures": paths, "problems": problems, "tuning": tuning_table(lambdas, h),
             "unstable": unstable, "metrics": metrics}

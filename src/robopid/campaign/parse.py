@@ -135,11 +135,9 @@ def _axes(doc: dict, ck: _Checker, resolved: ResolvedScenario | None) -> list[Ax
         path = f"axes[{k}]"
         ck.unknown_keys(t, KEYS["axes"], path)
         name = ck.get(t, "parameter", path, "string", required=True)
+        target = resolve_target(name, resolved, f"{path}.parameter", ck) if name and resolved else None
         grid = _grid_values(t, path, ck)
-        if name is None or grid is None or resolved is None:
-            continue
-        target = resolve_target(name, resolved, f"{path}.parameter", ck)
-        if target is None:
+        if grid is None or target is None:
             continue
         form, raw_values = grid
         values = []
@@ -302,8 +300,8 @@ def parse_campaign(text: str, path="<string>", require_binaries: bool = False) -
         if variant is None:
             variant = labels[0]
         elif variant not in labels:
-            ck.add("campaign.variant", f"the scenario has no variant {variant!r}{_suggest(variant, labels)}; "
-                   f"its variants: {', '.join(repr(label) for label in labels)}")
+            ck.add("campaign.variant", f"the scenario has no variant {variant!r} (its variants: "
+                   f"{', '.join(repr(label) for label in labels)}){_suggest(variant, labels)}")
     axes = _axes(doc, ck, resolved)
     monte_carlo = _monte_carlo(doc, ck, resolved)
     _check_overlaps(axes, monte_carlo, ck)

@@ -263,6 +263,8 @@ def test_sample_distributions_against_scipy(tmp_path, scenario, method):
 
 # --- validation: one line per problem, naming the key ---------------------------------------------
 
+LAMBDA_AXIS = "[[axes]]\nparameter = 'controller.lambda'\n"
+MC_HEAD = "[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
 GOOD_MC = '"plant.mass_factor[2]" = { distribution = "uniform", low = 0.7, high = 1.3 }'
 
 ERRORS = [
@@ -293,10 +295,8 @@ ERRORS = [
      "exactly one"),
     ("[[axes]]\nparameter = 'controller.lambda'\nvalues = [0.1, 0.2, 0.1]\n", "axes[1].values[3]", "duplicate"),
     ("[axes]\nparameter = 'controller.lambda'\nvalues = [0.1]\n", "axes", "array of tables"),
-    ("[[axes]]\nparameter = 'controller.lambda'\nvalues = [0.1]\n[[axes]]\nparameter = 'controller.lambda'\n"
-     "values = [0.2]\n", "axes[2].parameter", "axes[1]"),
-    ("[[axes]]\nparameter = 'plant.mass_factor'\nvalues = [1.0]\n[monte_carlo]\nsamples = 2\nseed = 1\n"
-     f"[monte_carlo.parameters]\n{GOOD_MC}\n", 'monte_carlo.parameters."plant.mass_factor[2]"', "axes[1]"),
+    (LAMBDA_AXIS + "values = [0.1]\n" + LAMBDA_AXIS + "values = [0.2]\n", "axes[2].parameter", "axes[1]"),
+    ("[[axes]]\nparameter = 'plant.mass_factor'\nvalues = [1.0]\n" + MC_HEAD + GOOD_MC, 'monte_carlo.parameters."plant.mass_factor[2]"', "axes[1]"),
     ("[[axes]]\nparameter = 'experiment.step'\nvalues = [0.003]\n", "axes[1].values[1]", "does not divide"),
     ("[[axes]]\nparameter = 'experiment.step'\nvalues = [0.001, 0.0]\n", "axes[1].values[2]", "> 0"),
     ("[[axes]]\nparameter = 'experiment.step'\nvalues = [-0.001]\n", "axes[1].values[1]", "> 0"),
@@ -315,32 +315,23 @@ ERRORS = [
      "monte_carlo.method", "did you mean 'latin_hypercube'"),
     ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n", "monte_carlo.parameters",
      "no parameters"),
-    ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
-     "'plant.mass_factor[2]' = { distribution = 'unifrom', low = 0.7, high = 1.3 }",
+    (MC_HEAD + "'plant.mass_factor[2]' = { distribution = 'unifrom', low = 0.7, high = 1.3 }",
      'monte_carlo.parameters."plant.mass_factor[2]".distribution', "did you mean 'uniform'"),
-    ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
-     "'plant.mass_factor[2]' = { distribution = 'normal', mean = 1.0 }",
+    (MC_HEAD + "'plant.mass_factor[2]' = { distribution = 'normal', mean = 1.0 }",
      'monte_carlo.parameters."plant.mass_factor[2]".std', "missing"),
-    ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
-     "'plant.mass_factor[2]' = { distribution = 'uniform', low = 0.7, high = 1.3, mean = 1.0 }",
+    (MC_HEAD + "'plant.mass_factor[2]' = { distribution = 'uniform', low = 0.7, high = 1.3, mean = 1.0 }",
      'monte_carlo.parameters."plant.mass_factor[2]".mean', "unknown field of a uniform distribution"),
-    ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
-     "'plant.mass_factor[2]' = { distribution = 'uniform', low = 1.3, high = 1.3 }",
+    (MC_HEAD + "'plant.mass_factor[2]' = { distribution = 'uniform', low = 1.3, high = 1.3 }",
      'monte_carlo.parameters."plant.mass_factor[2]".low', "< high"),
-    ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
-     "'plant.mass_factor[2]' = { distribution = 'truncated_normal', mean = 1.0, std = 0.1, low = 2.0, high = 1.3 }",
+    (MC_HEAD + "'plant.mass_factor[2]' = { distribution = 'truncated_normal', mean = 1.0, std = 0.1, low = 2.0, high = 1.3 }",
      'monte_carlo.parameters."plant.mass_factor[2]".low', "< high"),
-    ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
-     "'plant.mass_factor[2]' = { distribution = 'normal', mean = 1.0, std = 0.0 }",
+    (MC_HEAD + "'plant.mass_factor[2]' = { distribution = 'normal', mean = 1.0, std = 0.0 }",
      'monte_carlo.parameters."plant.mass_factor[2]".std', "> 0"),
-    ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
-     "'plant.mass_factor[2]' = { distribution = 'lognormal', median = 1.0, sigma = -0.1 }",
+    (MC_HEAD + "'plant.mass_factor[2]' = { distribution = 'lognormal', median = 1.0, sigma = -0.1 }",
      'monte_carlo.parameters."plant.mass_factor[2]".sigma', "> 0"),
-    ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
-     "'plant.mass_factr[2]' = { distribution = 'uniform', low = 0.7, high = 1.3 }",
+    (MC_HEAD + "'plant.mass_factr[2]' = { distribution = 'uniform', low = 0.7, high = 1.3 }",
      'monte_carlo.parameters."plant.mass_factr[2]"', "did you mean 'mass_factor'"),
-    ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n"
-     "'experiment.step' = { distribution = 'uniform', low = 0.001, high = 0.002 }",
+    (MC_HEAD + "'experiment.step' = { distribution = 'uniform', low = 0.001, high = 0.002 }",
      'monte_carlo.parameters."experiment.step"', "make it an axis"),
     ("[monte_carlo]\nsamples = 2\nseed = 1\n[monte_carlo.parameters]\n'plant.mass_factor[2]' = 1.0\n",
      'monte_carlo.parameters."plant.mass_factor[2]"', "expected a table"),

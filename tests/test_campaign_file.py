@@ -518,3 +518,22 @@ seed = 3
         assert 0.1 <= params["viscous_friction[1]"] == p.values["plant.viscous_friction[1]"] < 0.2
     with pytest.raises(CampaignError, match=r"axes\[1\].parameter: .*index out of range.*viscous_friction\[1..2\]"):
         load_campaign(write_campaign(tmp_path, "[[axes]]\nparameter = 'plant.viscous_friction[3]'\nvalues = [1.0]\n"))
+
+
+def test_the_documented_example(tmp_path, neuroarm3_fmus):
+    """docs/campaigns.md's example loads (against a copy of paper_fig6 with the session's FMUs)."""
+    import re
+
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "campaigns.md").read_text(encoding="utf-8")
+    example = re.search(r"## Example\n\n```toml\n(.*?)```", docs, re.DOTALL).group(1)
+    assert 'scenario = "../scenarios/paper_fig6.toml"' in example
+    (tmp_path / "scenarios").mkdir()
+    (tmp_path / "scenarios" / "paper_fig6.toml").write_text(scenario_text(neuroarm3_fmus))
+    path = tmp_path / "campaigns" / "lambda_mass_map.toml"
+    path.parent.mkdir()
+    path.write_text(example)
+    campaign = load_campaign(path)
+    assert campaign.name == "lambda_mass_map" and campaign.monte_carlo.method == "latin_hypercube"
+    points = run_points(campaign)
+    assert len(points) == 2 * 3 * 300  # as the page says
+    assert points[1].values["controller.lambda"] == 0.05 and points[1].sample == 1

@@ -477,16 +477,17 @@ values = [[0.5, 1.0, 1.5], 2.0]
         assert job_without_label(campaign, point) == expected, point
 
 
-def test_parameters_are_generic(tmp_path):
-    """No parameter list is built in: a plant with a parameter of its own (viscous_friction[i])
-    is varied like any other (hand-written modelDescriptions, no binaries needed)."""
+def fake_scenario(tmp_path: Path, variants: str = "") -> Path:
+    """A scenario of hand-written modelDescriptions (no binaries needed): a 2-joint plant with a
+    parameter of its own, viscous_friction[i], and a replacement plant P2 without it."""
     from test_scenario import controller_vars, make_fmu, plant_vars
 
     plant = make_fmu(tmp_path / "fmus" / "P.fmu", "P", plant_vars(2) + [(f"viscous_friction[{i}]", "parameter")
                                                                          for i in (1, 2)])
+    make_fmu(tmp_path / "fmus" / "P2.fmu", "P2", plant_vars(2))
     controller = make_fmu(tmp_path / "fmus" / "C.fmu", "C", controller_vars(2))
     scenario = tmp_path / "scenarios" / "fig6.toml"
-    scenario.parent.mkdir()
+    scenario.parent.mkdir(exist_ok=True)
     scenario.write_text(f"""
 [components.plant]
 fmu = "{plant}"
@@ -499,7 +500,14 @@ value = 1.0
 [experiment]
 stop = 1.0
 step = 0.01
-""")
+{variants}""")
+    return scenario
+
+
+def test_parameters_are_generic(tmp_path):
+    """No parameter list is built in: a plant with a parameter of its own (viscous_friction[i])
+    is varied like any other."""
+    fake_scenario(tmp_path)
     campaign = load_campaign(write_campaign(tmp_path, """
 [[axes]]
 parameter = "plant.viscous_friction[2]"
@@ -537,3 +545,15 @@ def test_the_documented_example(tmp_path, neuroarm3_fmus):
     points = run_points(campaign)
     assert len(points) == 2 * 3 * 300  # as the page says
     assert points[1].values["controller.lambda"] == 0.05 and points[1].sample == 1
+
+
+def test_a_replaced_fmu_of_the_base_variant_must_have_the_parameter(tmp_path):
+    fake_scenario(tmp_path, variants='[[variants]]\nlabel = "own"\n[[variants]]\nlabel = "swapped"\n'
+                                     'fmu.plant = "../fmus/P2.fmu"\n')
+    body = ("[[axes]]\nparameter = 'plant.viscous_friction[1]'\nvalues = [0.1]\n"
+            "[[axes]]\nparameter = 'plant.q0[1]'\nvalues = [0.1]\n")
+    assert load_campaign(write_campaign(tmp_path, body)).base_variant == "own"
+    with pytest.raises(CampaignError) as info:
+        load_campaign(write_campaign(tmp_path, body, header='scenario = "../scenarios/fig6.toml"\nvariant = "swapped"'))
+    assert [(p.key, p.message) for p in info.value.problems] == [
+        ("axes[1].parameter", "the base variant's plant FMU P2.fmu has no parameter 'viscous_friction[1]'")]

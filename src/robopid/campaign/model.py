@@ -65,7 +65,7 @@ class Axis:
 
     parameter: str
     values: tuple[Value, ...]
-    target: ParameterTarget = field(compare=False, repr=False, default=ParameterTarget("experiment"))
+    target: ParameterTarget = field(compare=False, repr=False)
 
 
 #: distribution -> its fields (all required), in the order of docs/campaigns.md
@@ -86,7 +86,7 @@ class SampledParameter:
     parameter: str
     distribution: str
     fields: Mapping[str, float]
-    target: ParameterTarget = field(compare=False, repr=False, default=ParameterTarget("experiment"))
+    target: ParameterTarget = field(compare=False, repr=False)
 
 
 @dataclass(frozen=True)

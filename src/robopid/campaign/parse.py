@@ -41,7 +41,7 @@ from .model import (
     SampledParameter,
     TraceSelection,
 )
-from .targets import check_step, check_value, resolve_target
+from .targets import check_step, check_value, replaced_fmus, resolve_target
 
 SECTIONS = ("campaign", "axes", "monte_carlo", "metrics", "traces")
 #: the keys each table accepts
@@ -122,7 +122,7 @@ def _grid_values(t: dict, path: str, ck: _Checker) -> tuple[str, list] | None:
     return form, [float(x) for x in space(start, stop, num)]
 
 
-def _axes(doc: dict, ck: _Checker, resolved: ResolvedScenario | None) -> list[Axis]:
+def _axes(doc: dict, ck: _Checker, resolved: ResolvedScenario | None, replaced) -> list[Axis]:
     raw = doc.get("axes", [])
     if isinstance(raw, dict):
         ck.add("axes", "expected an array of tables ([[axes]]), got a table ([axes])")
@@ -135,7 +135,8 @@ def _axes(doc: dict, ck: _Checker, resolved: ResolvedScenario | None) -> list[Ax
         path = f"axes[{k}]"
         ck.unknown_keys(t, KEYS["axes"], path)
         name = ck.get(t, "parameter", path, "string", required=True)
-        target = resolve_target(name, resolved, f"{path}.parameter", ck) if name and resolved else None
+        target = (resolve_target(name, resolved, f"{path}.parameter", ck, replaced=replaced)
+                  if name and resolved else None)
         grid = _grid_values(t, path, ck)
         if grid is None or target is None:
             continue
@@ -193,7 +194,7 @@ def _distribution(entry, path: str, ck: _Checker) -> tuple[str, dict[str, float]
     return (dist, fields) if ok else None
 
 
-def _monte_carlo(doc: dict, ck: _Checker, resolved: ResolvedScenario | None) -> MonteCarlo | None:
+def _monte_carlo(doc: dict, ck: _Checker, resolved: ResolvedScenario | None, replaced) -> MonteCarlo | None:
     if "monte_carlo" not in doc:
         return None
     t = ck.get(doc, "monte_carlo", "", "table", default={}) or {}
@@ -217,7 +218,8 @@ def _monte_carlo(doc: dict, ck: _Checker, resolved: ResolvedScenario | None) -> 
     for name, entry in entries:
         path = f"{p}.parameters.{_quoted(name)}"
         dist = _distribution(entry, path, ck)
-        target = resolve_target(name, resolved, path, ck, allow_experiment=False) if resolved is not None else None
+        target = (resolve_target(name, resolved, path, ck, allow_experiment=False, replaced=replaced)
+                  if resolved is not None else None)
         if dist is None or target is None:
             continue
         if target.integer:
@@ -302,8 +304,9 @@ def parse_campaign(text: str, path="<string>", require_binaries: bool = False) -
         elif variant not in labels:
             ck.add("campaign.variant", f"the scenario has no variant {variant!r} (its variants: "
                    f"{', '.join(repr(label) for label in labels)}){_suggest(variant, labels)}")
-    axes = _axes(doc, ck, resolved)
-    monte_carlo = _monte_carlo(doc, ck, resolved)
+    replaced = replaced_fmus(resolved, variant, ck) if resolved is not None else {}
+    axes = _axes(doc, ck, resolved, replaced)
+    monte_carlo = _monte_carlo(doc, ck, resolved, replaced)
     _check_overlaps(axes, monte_carlo, ck)
 
     m = ck.get(doc, "metrics", "", "table", default={}) or {}

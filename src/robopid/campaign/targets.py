@@ -5,8 +5,9 @@ FMU variables and stimuli; the checks of one value against its target."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
-from robopid.scenario import STIMULUS_FIELDS, ResolvedScenario
+from robopid.scenario import STIMULUS_FIELDS, ComponentSpec, ResolvedScenario
 from robopid.scenario.problems import (
     _INDEXED,
     _Checker,
@@ -30,9 +31,30 @@ def _base(name: str) -> str:
     return m.group("base") if m else name
 
 
+def replaced_fmus(resolved: ResolvedScenario, variant: str, ck: _Checker) -> dict[str, tuple[str, Mapping]]:
+    """component -> (FMU file name, its variables) for the components whose FMU the variant
+    ``variant`` replaces (``fmu.<component>`` in the scenario)."""
+    from robopid.scenario.resolve import _read_description
+
+    out = {}
+    for v in resolved.scenario.variants:
+        if v.label != variant:
+            continue
+        for comp, file in v.fmus.items():
+            if file.is_file():
+                spec = resolved.scenario.components[comp]
+                out[comp] = (file.name, _read_description(ComponentSpec(comp, file, spec.parameters, spec.start,
+                                                                        spec.step_multiple), ck))
+    return out
+
+
 def resolve_target(name: str, resolved: ResolvedScenario, key: str, ck: _Checker,
-                   allow_experiment: bool = True) -> ParameterTarget | None:
-    """The target of parameter ``name`` (problems go to ``ck`` under ``key``; None after one)."""
+                   allow_experiment: bool = True, replaced: Mapping[str, tuple[str, Mapping]] | None = None
+                   ) -> ParameterTarget | None:
+    """The target of parameter ``name`` (problems go to ``ck`` under ``key``; None after one).
+
+    ``replaced`` (`replaced_fmus`): the base variant's replacement FMUs, which must have the
+    variable too, with the same causality."""
     head, _, rest = name.partition(".")
     if not rest:
         ck.add(key, f"expected {_FORMS}, got {name!r}")
@@ -72,6 +94,11 @@ def resolve_target(name: str, resolved: ResolvedScenario, key: str, ck: _Checker
         if info.type not in ("Real", "Integer"):
             ck.add(key, f"{ref} is {info.type}; a campaign sets numbers (Real or Integer variables)")
             return None
+        if replaced and head in replaced:
+            file, theirs = replaced[head]
+            if n not in theirs or theirs[n].causality != info.causality:
+                ck.add(key, f"the base variant's {head} FMU {file} has no {info.causality} {n!r}")
+                return None
         sections.append("parameters" if info.causality == "parameter" else "start")
     integer = all(variables[n].type == "Integer" for n in names)
     return ParameterTarget("variable", component=head, names=tuple(names), sections=tuple(sections),

@@ -230,8 +230,8 @@ def _monte_carlo(doc: dict, ck: _Checker, resolved: ResolvedScenario | None, rep
 
 
 def _flatten(params: dict, prefix: str = "") -> list[tuple[str, object]]:
-    """``(name, entry)`` pairs; an unquoted dotted key (``plant.lambda = {...}``) parses as nested
-    tables and is joined back to ``"plant.lambda"``."""
+    """``(name, entry)`` pairs; an unquoted dotted key (``controller.lambda = {...}``) parses as nested
+    tables and is joined back to ``"controller.lambda"``."""
     out = []
     for k, v in params.items():
         name = f"{prefix}.{k}" if prefix else k

@@ -14,7 +14,7 @@ import sys
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-from . import export_ssp, fmu_env, robot, run, tune
+from . import campaign, export_ssp, fmu_env, robot, run, tune
 from .common import PROG, Parser, UsageError
 
 __all__ = ["main", "COMMANDS", "Command", "UsageError"]
@@ -33,6 +33,8 @@ class Command:
 COMMANDS: dict[str, Command] = {
     "tune": Command(help="λ-tuning: gains, Ms, Mn; pick λ from a spec", configure=tune.configure, run=tune.run),
     "run": Command(help="run a scenario file (TOML) or an SSP archive (.ssp)", configure=run.configure, run=run.run),
+    "campaign": Command(help="run a robustness campaign (grid and Monte Carlo) of a scenario, on all cores or Dask",
+                        configure=campaign.configure, run=campaign.run),
     "export-ssp": Command(help="write a scenario variant as an SSP 1.0 archive", configure=export_ssp.configure,
                           run=export_ssp.run),
     "robot": Command(help="summarize a robot file (URDF or xacro): chain, joints, masses, A(0)",

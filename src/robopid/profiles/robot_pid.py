@@ -272,3 +272,31 @@ def limit_problems(resolved: ResolvedScenario) -> list:
                                         f"[{lower:g}, {upper:g}] {unit} of joint {joint!r} that {fmu.name} carries"
                                         + hint))
     return problems
+
+
+# ----------------------------------------------------------------------------- one run's loop figures
+
+
+def controller_lambda(job) -> tuple:
+    """(component, λ in s) of the controller a job sets ``lambda`` on, or (None, None)."""
+    for component in job["components"]:
+        lam = component["parameters"].get("lambda")
+        if _is_number(lam):
+            return component["name"], float(lam)
+    return None, None
+
+
+def loop_figures(lam: float, h: float) -> dict:
+    """The analysis's figures of the λ-tuned loop sampled at the communication step ``h`` (s):
+    {"ms": Ms sampled at h (inf: unstable), "ms_ideal": Ms of the continuous loop,
+    "mn": Mn = kd/Tf (1/s²)}; NaNs when λ is not a valid time constant."""
+    from robopid.control.analysis import max_sensitivity, noise_sensitivity
+    from robopid.control.tuning import lambda_tuning
+
+    try:
+        gains = lambda_tuning(lam)
+        return {"ms": float(max_sensitivity(gains, h)), "ms_ideal": float(max_sensitivity(gains)),
+                "mn": float(noise_sensitivity(gains))}
+    except RobopidError:
+        nan = float("nan")
+        return {"ms": nan, "ms_ideal": nan, "mn": nan}

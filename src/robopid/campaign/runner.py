@@ -1,0 +1,358 @@
+"""run_campaign: every run of a campaign through a pool of long-lived workers (local or Dask),
+each finished run into the table at once, then the worst runs' traces, the maps and summary.md.
+
+The output folder (docs/campaigns.md):
+
+* ``runs.csv``: one row per run (:mod:`robopid.campaign.table`);
+* ``traces/NNNN-<label>.csv``: the full signals of the runs ``[traces]`` selects, in the results
+  file format (docs/architecture.md);
+* ``summary.md`` and the PNG maps (:mod:`robopid.reports.maps`);
+* ``.robopid-campaign.json``: the campaign and scenario files and their SHA-256 (what ``--resume``
+  and the ownership check read).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from robopid import interrupts
+from robopid.files import write_text_atomic
+
+from .measure import AGGREGATE_METRICS, PER_JOINT_METRICS, measure_spec
+from .table import RunTable
+
+__all__ = ["run_campaign", "CampaignReport", "MANIFEST_NAME", "TASK"]
+
+MANIFEST_NAME = ".robopid-campaign.json"
+MANIFEST_FORMAT = "robopid-campaign/1"
+#: The worker task of a campaign run (robopid.runs.pool: "module:function").
+TASK = "robopid.campaign.measure:simulate_and_measure"
+
+
+@dataclass(frozen=True)
+class CampaignReport:
+    """What `run_campaign` wrote: the table, the summary and figures, the counts by status."""
+
+    out_dir: Path
+    table: Path
+    summary_md: Path
+    figures: tuple[Path, ...]
+    rows: tuple = ()
+    counts: dict = field(default_factory=dict)
+    resumed: int = 0
+    interrupted_by: str | None = None
+    wall_time_s: float = 0.0
+
+    @property
+    def exit_code(self) -> int:
+        """0 every run done; 1 a run failed; 3 none failed but one diverged or is unstable by the
+        analysis; 130 / 143 after SIGINT / SIGTERM (every finished run kept)."""
+        if self.interrupted_by is not None:
+            return 143 if self.interrupted_by == "SIGTERM" else 130
+        if self.counts.get("failed"):
+            return 1
+        if self.counts.get("diverged") or any(row.get("unstable") for row in self.rows):
+            return 3
+        return 0
+
+
+def _sha256(path: Path) -> str:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return ""
+
+
+def table_columns(campaign, points, joints) -> list[str]:
+    """The run table's columns: index, label, sample, seed, the varied values, status, the
+    analysis (λ, h, Ms, Mn), the metrics, the per-joint metrics, message."""
+    varied = []
+    for point in points[:1]:
+        varied = list(point.values)
+    columns = ["index", "label", "sample", "seed", *varied, "status", "unstable", "lambda_s", "step_s",
+               "ms_sampled", "ms_ideal", "mn", *AGGREGATE_METRICS, "settled"]
+    columns += [f"{name}[{j}]" for name in PER_JOINT_METRICS for j in joints]
+    columns += ["attempts", "message"]
+    return columns
+
+
+def _joints(resolved) -> list[int]:
+    from robopid.profiles.robot_pid import signal_units
+
+    spec = resolved.scenario.metrics
+    if spec.joints:
+        return list(spec.joints)
+    return sorted(signal_units(resolved, spec.signal))
+
+
+class _Figures:
+    """λ, h, Ms and Mn of a job, computed once per (λ, h)."""
+
+    def __init__(self):
+        self.cache: dict = {}
+
+    def __call__(self, job) -> dict:
+        from robopid.profiles.robot_pid import controller_lambda, loop_figures
+
+        component, lam = controller_lambda(job)
+        if component is None:
+            return {}
+        multiple = next(int(c["step_multiple"]) for c in job["components"] if c["name"] == component)
+        h = float(job["experiment"]["step"]) * multiple
+        if (lam, h) not in self.cache:
+            self.cache[(lam, h)] = loop_figures(lam, h)
+        figures = self.cache[(lam, h)]
+        return {"lambda_s": lam, "step_s": h, "ms_sampled": figures["ms"], "ms_ideal": figures["ms_ideal"],
+                "mn": figures["mn"], "analysis_unstable": not math.isfinite(figures["ms"])}
+
+
+def _refuse(campaign, message: str):
+    from robopid.scenario import Problem
+
+    from .model import CampaignError
+
+    raise CampaignError([Problem(str(campaign.path), "", message)])
+
+
+def _check_owner(out_dir: Path, campaign, force: bool) -> dict:
+    """The previous manifest; refuse a folder that holds another campaign file's runs (unless forced)."""
+    path = out_dir / MANIFEST_NAME
+    try:
+        previous = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        previous = {}
+    if not isinstance(previous, dict):
+        previous = {}
+    mine = str(Path(campaign.path).resolve())
+    if not force:
+        owner = previous.get("campaign_file")
+        if owner is not None and owner != mine:
+            _refuse(campaign, f"{out_dir} holds the runs of another campaign file ({owner}); choose another folder "
+                    "with --out, or overwrite them with --force")
+        if not previous and (out_dir / "runs.csv").exists():
+            _refuse(campaign, f"{out_dir} already has a runs.csv that no run of this campaign wrote; choose another "
+                    "folder with --out, or overwrite it with --force")
+    return previous
+
+
+def run_campaign(campaign, out_dir, *, workers: int | None = None, executor: str = "local",
+                 scheduler_address: str | None = None, resume: bool = False, force: bool = False,
+                 progress: bool = True) -> CampaignReport:
+    """Run a campaign (a :class:`robopid.campaign.Campaign` or the path of its file).
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output folder (created); it belongs to the campaign file that first wrote it.
+    workers : int, optional
+        Worker processes (default: the number of cores). Any number gives the same table.
+    executor : "local" or "dask"
+        Long-lived local worker processes, or a Dask cluster (``scheduler_address``, or a
+        LocalCluster of ``workers`` processes when None).
+    resume : bool
+        Keep the rows of an earlier run of the same campaign and scenario files (by SHA-256) and
+        run only the missing and the failed ones.
+
+    Returns
+    -------
+    CampaignReport
+        SIGINT / SIGTERM end the campaign with every finished run in the table, the summary
+        written and ``exit_code`` 130 / 143.
+
+    Raises
+    ------
+    CampaignError
+        Before anything runs, for a bad campaign file, its scenario or the output folder.
+    """
+    from robopid.files import FolderInUse, folder_lock
+
+    from . import load_campaign, run_points
+
+    if not hasattr(campaign, "axes"):
+        campaign = load_campaign(campaign)
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
+        _refuse(campaign, f"workers = {workers!r}; expected an integer >= 1")
+    if executor not in ("local", "dask"):
+        _refuse(campaign, f"executor = {executor!r}; expected 'local' or 'dask'")
+    points = run_points(campaign)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        lock = folder_lock(out_dir).__enter__()
+    except FolderInUse as exc:
+        _refuse(campaign, str(exc))
+    try:
+        previous = _check_owner(out_dir, campaign, force)
+        return _run(campaign, points, out_dir, previous, workers, executor, scheduler_address, resume, progress)
+    finally:
+        lock.__exit__(None, None, None)
+
+
+class _Bar:
+    """Runs done and failed, with an ETA (tqdm on stderr)."""
+
+    def __init__(self, name: str, total: int, done: int, enabled: bool):
+        self.bar = None
+        self.counts = {"done": 0, "diverged": 0, "failed": 0}
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=done, desc=name, unit="run", dynamic_ncols=True)
+
+    def update(self, status: str) -> None:
+        self.counts[status] = self.counts.get(status, 0) + 1
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(diverged=self.counts["diverged"], failed=self.counts["failed"], refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, scheduler_address, resume,
+         progress) -> CampaignReport:
+    from robopid.runs.executors import default_workers
+    from robopid.runs.pool import make_pool
+
+    from . import campaign_job
+
+    started = time.perf_counter()
+    resolved = campaign.resolved
+    joints = _joints(resolved)
+    columns = table_columns(campaign, points, joints)
+    table = RunTable(out_dir, columns)
+    digests = {"campaign_sha256": _sha256(campaign.path), "scenario_sha256": _sha256(campaign.scenario_path)}
+    kept: dict = {}
+    if resume:
+        if {k: previous.get(k) for k in digests} != digests:
+            _refuse(campaign, f"cannot resume in {out_dir}: its runs come from another version of this campaign or "
+                    "its scenario file (or none); run without --resume")
+        kept = {i: row for i, row in table.read_previous().items() if row.get("status") in ("done", "diverged")}
+    write_text_atomic(out_dir / MANIFEST_NAME, json.dumps({
+        "format": MANIFEST_FORMAT, "campaign_file": str(Path(campaign.path).resolve()),
+        "scenario_file": str(Path(campaign.scenario_path).resolve()), **digests, "runs": len(points)},
+        indent=1) + "\n")
+    table.start({p.index: kept[p.index] for p in points if p.index in kept})
+    traces_dir = out_dir / "traces"
+    for old in traces_dir.glob("*.csv") if traces_dir.is_dir() else ():
+        old.unlink()
+    if kept:
+        print(f"robopid campaign: {len(kept)} of {len(points)} runs already in {table.path} (--resume): skipped",
+              file=sys.stderr, flush=True)
+    workers = workers or default_workers()
+    spec = resolved.scenario.metrics
+    bound = campaign.metrics.divergence_bound
+    todo = [p for p in points if p.index not in kept]
+    jobs = []
+    for point in todo:
+        job = campaign_job(campaign, point)
+        job["measure"] = measure_spec(spec, bound)
+        jobs.append(job)
+    figures_of = _Figures()
+    bar = _Bar(campaign.name, len(points), len(kept), progress)
+    interrupted_by = None
+    traces: dict = {}
+
+    def on_result(result) -> None:
+        point = todo[result.index]
+        value = dict(result.value or {})
+        if result.status != "done":  # the worker died twice, or the task could not run
+            value = {"status": "failed", "message": result.message}
+        row = {"index": point.index, "label": point.label, "sample": point.sample, "seed": point.seed,
+               **{k: v for k, v in point.values.items()}, **figures_of(jobs[result.index]),
+               **{k: v for k, v in value.items() if k in columns}, "attempts": result.attempts}
+        row["unstable"] = row["status"] == "diverged" or bool(row.pop("analysis_unstable", False))
+        table.append({k: v for k, v in row.items() if k in columns})
+        bar.update(row["status"])
+
+    try:
+        with interrupts.interruptible():
+            with make_pool(executor, workers, TASK, scheduler_address=scheduler_address) as pool:
+                if jobs:
+                    pool.run(jobs, on_result)
+                traces = _keep_traces(campaign, points, table, pool, spec, bound)
+    except KeyboardInterrupt as exc:
+        interrupted_by = interrupts.as_run_interrupted(exc).signal_name
+        print(f"robopid campaign: interrupted ({interrupted_by}); {table.path} holds the {len(table.rows)} finished "
+              "run(s); continue with --resume", file=sys.stderr, flush=True)
+    finally:
+        bar.close()
+        table.finish()
+    return _report(campaign, points, out_dir, table, traces, len(kept), interrupted_by,
+                   time.perf_counter() - started, joints)
+
+
+def _keep_traces(campaign, points, table: RunTable, pool, spec, bound) -> dict:
+    """Run again, with their signals kept, the runs ``[traces]`` selects (the worst ``keep_worst``
+    finished runs by its metric, and the first diverged one); write ``traces/NNNN-label.csv``.
+    A run's signals depend on its job only, so they are those of the run in the table.
+    Returns {index: Results}."""
+    from robopid.cosim.recorders import Results
+    from robopid.results import write_results_csv
+    from robopid.untrusted import safe_path_component
+
+    from . import campaign_job
+
+    chosen = select_traces(table.rows, campaign.traces.by, campaign.traces.keep_worst)
+    if not chosen:
+        return {}
+    by_index = {p.index: p for p in points}
+    jobs = []
+    for index in chosen:
+        job = campaign_job(campaign, by_index[index])
+        job["measure"] = measure_spec(spec, bound, keep_trace=True)
+        jobs.append(job)
+    found: dict = {}
+
+    def on_result(result) -> None:
+        if result.arrays is not None:
+            a = result.arrays
+            found[chosen[result.index]] = Results(a["time"], [str(n) for n in a["names"]], a["values"])
+
+    pool.run(jobs, on_result)
+    folder = table.path.parent / "traces"
+    folder.mkdir(exist_ok=True)
+    for index in chosen:
+        if index in found:
+            label = by_index[index].label
+            write_results_csv(folder / f"{index:04d}-{safe_path_component(label, 'run')}.csv", [(label, found[index])])
+    return found
+
+
+def select_traces(rows: dict, by: str, keep_worst: int) -> list[int]:
+    """Indices of the runs whose traces are kept: the ``keep_worst`` finished runs with the
+    largest ``by`` (a run without a value counts as worst, e.g. one that did not settle), then
+    the first diverged run, in table order."""
+    done = [row for row in rows.values() if row.get("status") == "done"]
+    worst_first = sorted(done, key=lambda r: (-(math.inf if r.get(by) is None else float(r[by])), r["index"]))
+    chosen = [row["index"] for row in worst_first[:max(0, keep_worst)]]
+    diverged = sorted(row["index"] for row in rows.values() if row.get("status") == "diverged")
+    if diverged and keep_worst > 0:
+        chosen.append(diverged[0])
+    return chosen
+
+
+def _report(campaign, points, out_dir, table, traces, resumed, interrupted_by, wall_time_s, joints) -> CampaignReport:
+    from robopid.reports.campaign_summary import campaign_summary
+    from robopid.reports.maps import campaign_figures
+
+    rows = [table.rows[p.index] for p in points if p.index in table.rows]
+    counts = {status: sum(1 for r in rows if r.get("status") == status) for status in ("done", "diverged", "failed")}
+    figures: list = []
+    problems: list[str] = []
+    if rows and interrupted_by is None:
+        figures, problems = campaign_figures(campaign, rows, traces, out_dir, joints)
+    summary = out_dir / "summary.md"
+    write_text_atomic(summary, campaign_summary(campaign, points, rows, counts, figures, problems, out_dir,
+                                                resumed=resumed, interrupted_by=interrupted_by,
+                                                wall_time_s=wall_time_s, traces=sorted(traces)))
+    return CampaignReport(out_dir=out_dir, table=table.path, summary_md=summary, figures=tuple(figures),
+                          rows=tuple(rows), counts=counts, resumed=resumed, interrupted_by=interrupted_by,
+                          wall_time_s=wall_time_s)

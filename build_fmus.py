@@ -23,7 +23,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent / "src"))
 
 from robopid.errors import RobopidError  # noqa: E402
-from robopid.fmu.builder import build_builtin_fmus, build_robot_fmus  # noqa: E402
+from robopid.fmus.build.builder import build_builtin_fmus, build_robot_fmus  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -47,7 +47,7 @@ def main(argv=None) -> int:
                         help="regenerate the variable tables in docs/fmus.md and exit")
     args = parser.parse_args(argv)
     if args.docs:
-        from robopid.fmu.variables import update_docs_tables
+        from robopid.fmus.runtime.variables import update_docs_tables
 
         doc = Path(__file__).resolve().parent / "docs" / "fmus.md"
         doc.write_text(update_docs_tables(doc.read_text(encoding="utf-8")), encoding="utf-8")

@@ -36,7 +36,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Variability
 from pythonfmu.variables import Integer, Real
 
 TABLE = {table!r}
-_REFS = [globals() for _ in range(16)]  # see robopid.fmu.builder: pythonfmu 0.7 refcount bug
+_REFS = [globals() for _ in range(16)]  # see robopid.fmus.build.builder: pythonfmu 0.7 refcount bug
 
 
 class {name}(Fmi2Slave):
@@ -61,8 +61,8 @@ def build_null_fmu(kind, robot, dest):
     """Build the do-nothing twin of the ``kind`` FMU of ``robot`` into ``dest``."""
     from pythonfmu.builder import FmuBuilder
 
-    from robopid.fmu.builder import load_model, variable_table
-    from robopid.fmu.robot_json import chain_to_dict
+    from robopid.fmus.build.builder import load_model, variable_table
+    from robopid.fmus.runtime.robot_json import chain_to_dict
 
     table = variable_table(kind, chain_to_dict(load_model(robot)))
     rows = [(v.name, v.type, v.causality, v.variability,
@@ -242,7 +242,7 @@ def c_host_instantiation(fmu_dir, tmp, processes=3, again=10):
 
 
 def main(argv=None):
-    from robopid.fmu.builder import build_robot_fmus
+    from robopid.fmus.build.builder import build_robot_fmus
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000)

@@ -55,7 +55,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    from robopid.fmu.builder import build_robot_fmus
+    from robopid.fmus.build.builder import build_robot_fmus
     from robopid.runs import default_workers, run_scenario
 
     with tempfile.TemporaryDirectory(prefix="robopid-bench-runs-") as tmp:

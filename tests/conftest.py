@@ -65,8 +65,9 @@ def test_fmu_dir(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def neuroarm3_fmus(tmp_path_factory) -> dict:
     """The project's NeuroArm3 plant and controller FMUs, built once per session with
-    `robopid.fmu.builder.build_robot_fmus`: ``{"plant": Path, "controller": Path, "dir": Path}``."""
-    from robopid.fmu.builder import build_robot_fmus
+    `robopid.fmus.build.builder.build_robot_fmus`:
+    ``{"plant": Path, "controller": Path, "dir": Path}``."""
+    from robopid.fmus.build.builder import build_robot_fmus
 
     out = tmp_path_factory.mktemp("neuroarm3_fmus")
     plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=out)

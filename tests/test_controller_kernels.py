@@ -349,8 +349,8 @@ def test_fused_state_round_trip_is_bitwise(robot, mode, ts):
 # -- the FMU slave in-process ---------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def resources(tmp_path_factory, robot):
-    from robopid.fmu.robot_json import chain_to_json
-    from robopid.fmu.slave_base import ROBOT_FILE
+    from robopid.fmus.runtime.robot_json import chain_to_json
+    from robopid.fmus.runtime.slave_base import ROBOT_FILE
 
     folder = tmp_path_factory.mktemp("resources")
     (folder / ROBOT_FILE).write_text(chain_to_json(robot.model), encoding="utf-8")
@@ -363,7 +363,7 @@ def _vrs(slave, names):
 
 
 def test_slave_equals_the_controller_bitwise_and_names_bad_inputs(resources, robot):
-    from robopid.fmu.controller import ControllerSlave
+    from robopid.fmus.runtime.controller import ControllerSlave
 
     names = [f"{g}[{j}]" for g in ("q", "qd", "q_ref") for j in (1, 2, 3)]
     outs = [f"{g}[{j}]" for g in ("tau", "u") for j in (1, 2, 3)]

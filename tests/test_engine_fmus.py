@@ -39,7 +39,7 @@ def fmus(tmp_path_factory):
     """NeuroArm-3 plant, controller and engine plants built once: {"plant", "controller", "pinocchio", "mujoco"}."""
     from fmpy.validation import validate_fmu
 
-    from robopid.fmu.builder import build_robot_fmus
+    from robopid.fmus.build.builder import build_robot_fmus
 
     out = tmp_path_factory.mktemp("engine_fmus")
     paths = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=out, engines=("pinocchio", "mujoco"))
@@ -107,9 +107,9 @@ def resources(tmp_path_factory):
     import shutil
 
     import robopid
-    from robopid.fmu.engine_plant import URDF_FILE
-    from robopid.fmu.robot_json import chain_to_json
-    from robopid.fmu.slave_base import ROBOT_FILE
+    from robopid.fmus.runtime.engine_plant import URDF_FILE
+    from robopid.fmus.runtime.robot_json import chain_to_json
+    from robopid.fmus.runtime.slave_base import ROBOT_FILE
 
     folder = tmp_path_factory.mktemp("engine_resources")
     path = robopid.builtin_urdf_path("neuroarm3")
@@ -119,7 +119,7 @@ def resources(tmp_path_factory):
 
 
 def _slave(kind, resources, **values):
-    from robopid.fmu.engine_plant import ENGINE_SLAVES
+    from robopid.fmus.runtime.engine_plant import ENGINE_SLAVES
 
     slave = ENGINE_SLAVES[kind](instance_name=kind, resources=resources)
     for name, value in values.items():

@@ -315,7 +315,7 @@ def _robot_of(fmu_path):
     import zipfile
 
     from robopid.dynamics.rodrigues import Robot
-    from robopid.fmu.robot_json import chain_from_dict
+    from robopid.fmus.runtime.robot_json import chain_from_dict
 
     with zipfile.ZipFile(fmu_path) as archive:
         return Robot(chain_from_dict(json.loads(archive.read("resources/robot.json"))))

@@ -58,7 +58,7 @@ def _venv_run(python, fmu, mode="run"):
 
 
 def test_copied_fmu_runs_in_a_fresh_venv_after_deploy(tmp_path):
-    from robopid.fmu.builder import build_robot_fmus
+    from robopid.fmus.build.builder import build_robot_fmus
 
     plant, _ = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=tmp_path / "build")
     far = tmp_path / "elsewhere"

@@ -57,7 +57,7 @@ _BUILD_WITH_UMASK = r"""
 import json, os, stat, sys, zipfile
 sys.path.insert(0, sys.argv[1])
 os.umask(0o027)
-from robopid.fmu.builder import build_fmu, load_model, put_status_shim
+from robopid.fmus.build.builder import build_fmu, load_model, put_status_shim
 out = sys.argv[2]
 fmu = build_fmu("controller", load_model("neuroarm3"), "UmaskController", dest_dir=out)
 from pythonfmu.builder import FmuBuilder
@@ -137,7 +137,7 @@ def test_publish_zip_writes_members_and_file_with_the_users_mode(tmp_path):
 
 @pytest.mark.fmu
 def test_fmu_env_record_rewrite_keeps_the_fmu_files_mode_and_fixes_its_members(neuroarm3_fmus, tmp_path):
-    from robopid.fmu.fmu_env import _rewrite_record
+    from robopid.fmus.build.fmu_env import _rewrite_record
 
     expected = 0o666 & ~_process_umask()
     copy = tmp_path / "NeuroArm3Plant.fmu"

@@ -351,7 +351,7 @@ def fmus(neuroarm3_fmus):
 @pytest.fixture(scope="module")
 def plain_fmus(tmp_path_factory):
     """NeuroArm3 FMUs with pythonfmu's binary alone (``status_shim="off"``)."""
-    from robopid.fmu.builder import build_robot_fmus
+    from robopid.fmus.build.builder import build_robot_fmus
 
     plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=tmp_path_factory.mktemp("plain"),
                                          status_shim="off")
@@ -450,7 +450,7 @@ def test_blow_up_leaves_the_state_unchanged_and_a_smaller_step_succeeds(outcomes
 
 # -- in-process: requirement messages -----------------------------------------------------------
 def test_missing_package_and_old_python_give_a_clear_message(monkeypatch):
-    from robopid.fmu import slave_base
+    from robopid.fmus.runtime import slave_base
 
     problems = slave_base.missing_requirements((("surely_not_installed_pkg", "1.0"),))
     assert len(problems) == 1 and "surely_not_installed_pkg" in problems[0] and "cannot be imported" in problems[0]
@@ -462,8 +462,8 @@ def test_missing_package_and_old_python_give_a_clear_message(monkeypatch):
 
 
 def test_requirement_failure_escapes_percent_for_the_host(monkeypatch, tmp_path):
-    from robopid.fmu import slave_base
-    from robopid.fmu.plant import PlantSlave
+    from robopid.fmus.runtime import slave_base
+    from robopid.fmus.runtime.plant import PlantSlave
 
     monkeypatch.setattr(slave_base, "missing_requirements", lambda requirements=None: ["100% missing"])
     with pytest.raises(slave_base.FmuRequirementError) as info:
@@ -501,7 +501,7 @@ def _markdown(outcomes, plain_outcomes):
 if __name__ == "__main__":
     import tempfile
 
-    from robopid.fmu.builder import build_robot_fmus
+    from robopid.fmus.build.builder import build_robot_fmus
 
     results = []
     with tempfile.TemporaryDirectory() as tmp:

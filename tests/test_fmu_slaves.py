@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 import robopid
-from robopid.fmu import slave_base
-from robopid.fmu.controller import ControllerSlave
-from robopid.fmu.model_description import ModelDescriptionMismatch, complete_model_description
-from robopid.fmu.plant import PlantSlave
-from robopid.fmu.robot_json import chain_from_dict, chain_to_dict, chain_to_json
-from robopid.fmu.slave_base import ROBOT_FILE, escape_log, requirement_message
-from robopid.fmu.variables import controller_variables, markdown_table, plant_variables
+from robopid.fmus.build.model_description import ModelDescriptionMismatch, complete_model_description
+from robopid.fmus.runtime import slave_base
+from robopid.fmus.runtime.controller import ControllerSlave
+from robopid.fmus.runtime.plant import PlantSlave
+from robopid.fmus.runtime.robot_json import chain_from_dict, chain_to_dict, chain_to_json
+from robopid.fmus.runtime.slave_base import ROBOT_FILE, escape_log, requirement_message
+from robopid.fmus.runtime.variables import controller_variables, markdown_table, plant_variables
 
 Q0 = np.array([0.0, math.pi / 4, 0.0])
 
@@ -91,7 +91,7 @@ def test_markdown_table_lists_every_group():
 def test_docs_tables_are_generated_from_the_variable_tables():
     from pathlib import Path
 
-    from robopid.fmu.variables import update_docs_tables
+    from robopid.fmus.runtime.variables import update_docs_tables
 
     doc = (Path(__file__).resolve().parent.parent / "docs" / "fmus.md").read_text(encoding="utf-8")
     assert update_docs_tables(doc) == doc, "run: python build_fmus.py --docs"
@@ -285,6 +285,7 @@ def test_default_fmu_names_derive_from_the_file():
     assert default_fmu_name("ur5.urdf") == "Ur5"
     assert default_fmu_name("/x/my-arm_v2.urdf.xacro") == "MyArmV2"
     assert default_fmu_name("neuroarm3") == "NeuroArm3"
+    assert default_fmu_name("/x/neuroarm6.urdf") == "NeuroArm6"
     assert default_fmu_name("3dof.urdf") == "Robot3dof"
 
 
@@ -332,7 +333,7 @@ def test_an_fmu_carries_exactly_the_slaves_import_closure(neuroarm3_fmus):
     a built FMU carries those files and no others (no builder, no analysis, no shim source)."""
     import zipfile
 
-    from robopid.fmu.shipped import SHIPPED_FILES, SLAVE_MODULES
+    from robopid.fmus.build.shipped import SHIPPED_FILES, SLAVE_MODULES
 
     closure = _import_closure(SLAVE_MODULES)
     listed = set(SHIPPED_FILES) - {"py.typed"}
@@ -342,4 +343,6 @@ def test_an_fmu_carries_exactly_the_slaves_import_closure(neuroarm3_fmus):
         carried = {n[len("resources/robopid/"):] for n in archive.namelist()
                    if n.startswith("resources/robopid/") and not n.endswith("/")}
     assert carried == set(SHIPPED_FILES)
-    assert "fmu/builder.py" not in carried and "fmu/status_shim.c" not in carried and "scenario/parse.py" not in carried
+    runtime = Path(__file__).resolve().parents[1] / "src" / "robopid" / "fmus" / "runtime"
+    assert {f"fmus/runtime/{path.name}" for path in runtime.glob("*.py")} <= carried
+    assert not [name for name in carried if name.startswith("fmus/build/")] and "scenario/parse.py" not in carried

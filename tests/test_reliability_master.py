@@ -167,7 +167,7 @@ def test_no_pickle_or_code_execution_in_the_package():
     """No module of src/robopid imports pickle/marshal/shelve or evaluates strings as code.
 
     Variants travel to their child process as JSON (job) and JSON + .npz read with
-    allow_pickle=False (result); FMU state is JSON (robopid.fmu.slave_base); scenarios are TOML.
+    allow_pickle=False (result); FMU state is JSON (robopid.fmus.runtime.slave_base); scenarios are TOML.
     The master's exception classes define ``__reduce__`` so that *callers* may pickle them;
     robopid itself never unpickles anything.
     """

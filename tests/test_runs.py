@@ -151,7 +151,7 @@ def test_a_prismatic_robot_gets_its_units_and_settling_counts_from_the_step(tmp_
     counts from the step (checked against the recorded response by hand)."""
     from test_robot_summary import PRISMATIC_ARM
 
-    from robopid.fmu.builder import build_robot_fmus
+    from robopid.fmus.build.builder import build_robot_fmus
     from robopid.results import read_results_csv
 
     urdf = tmp_path / "lift_arm.urdf"

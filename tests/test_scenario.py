@@ -675,7 +675,7 @@ def test_docs_describe_every_key():
 def test_missing_fmu_hint_gives_the_command_that_builds_it(tmp_path):
     """Issue #12: the hint names the build command of that FMU: the built-ins' plain command, a
     robot FMU's --robot/--name (and --engines for an engine plant), with its --out folder."""
-    from robopid.fmu.builder import build_command
+    from robopid.fmus.build.builder import build_command
 
     assert build_command("fmus/NeuroArm3Plant.fmu") == "python build_fmus.py"
     assert build_command("fmus/NeuroArm3PinocchioPlant.fmu") == "python build_fmus.py"

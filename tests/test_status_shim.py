@@ -1,4 +1,4 @@
-"""The status shim (``src/robopid/fmu/status_shim.c``): fmi2Error with the instance alive.
+"""The status shim (``src/robopid/fmus/build/status_shim.c``): fmi2Error with the instance alive.
 
 The shim sits in front of pythonfmu 0.7's binary and returns, per call, the worse of that
 binary's status and the most severe status the slave logged during the call. These tests drive
@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from robopid.fmu import status_shim
-from robopid.fmu.builder import FmuBuildError, build_fmu, load_model
+from robopid.fmus.build import status_shim
+from robopid.fmus.build.builder import FmuBuildError, build_fmu, load_model
 
 HERE = Path(__file__).resolve().parent
 SRC = HERE.parent / "src"

@@ -742,7 +742,7 @@ def test_the_fmu_builder_refuses_a_model_whose_inertia_overflows(tmp_path):
     from a URDF) that overflows A(q) is refused by the builder, naming the joint."""
     import dataclasses
 
-    from robopid.fmu.builder import FmuBuildError, build_fmu
+    from robopid.fmus.build.builder import FmuBuildError, build_fmu
 
     model = load_chain_model(two_link(tmp_path))
     far = np.array(model.joint_to_com, dtype=float)

@@ -27,7 +27,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robopid.fmu.fmu_env import FmuEnvError, prepare_fmu_python
+    from robopid.fmus.build.fmu_env import FmuEnvError, prepare_fmu_python
 
     target = "user" if args.user else "file" if args.output else "fmu"
     for fmu in args.fmus:

@@ -17,11 +17,13 @@ from ..errors import RobotDescriptionError
 from .urdf import load_chain_model
 
 __all__ = ["load_robot", "load_chain_model", "builtin_robots", "builtin_urdf_path", "chain_line",
-           "TipChoiceWarning", "default_fmu_name", "resolve_robot_path"]
+           "TipChoiceWarning", "default_fmu_name", "resolve_robot_path", "BUILTIN_FMU_PREFIX"]
 
 _HERE = Path(__file__).resolve().parent
 _LOG = logging.getLogger("robopid.robots")
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+#: FMU name prefixes of the built-in robots (the one place they are spelled): robot -> prefix.
+BUILTIN_FMU_PREFIX = {"neuroarm3": "NeuroArm3", "neuroarm6": "NeuroArm6"}
 
 
 def builtin_robots() -> list[str]:
@@ -50,7 +52,7 @@ def builtin_urdf_path(name: str) -> Path:
 
 def default_fmu_name(name_or_path) -> str:
     """FMU name prefix derived from a robot file: ``ur5.urdf`` → ``Ur5``, ``my-arm_v2.urdf.xacro``
-    → ``MyArmV2``, a built-in name → its built-in prefix (``NeuroArm3``)."""
+    → ``MyArmV2``, a built-in name → its prefix in :data:`BUILTIN_FMU_PREFIX` (``NeuroArm3``)."""
     import re
 
     text = str(name_or_path)
@@ -59,10 +61,13 @@ def default_fmu_name(name_or_path) -> str:
         if stem.lower().endswith(suffix):
             stem = stem[: -len(suffix)]
     parts = [p for p in re.split(r"[^0-9A-Za-z]+", stem) if p]
+    builtin = BUILTIN_FMU_PREFIX.get("".join(parts).lower())
+    if builtin:
+        return builtin
     name = "".join(p[:1].upper() + p[1:] for p in parts) or "Robot"
     if not name[0].isalpha():
         name = "Robot" + name
-    return {"Neuroarm3": "NeuroArm3", "Neuroarm6": "NeuroArm6"}.get(name, name)
+    return name
 
 
 def resolve_robot_path(name_or_path) -> Path:

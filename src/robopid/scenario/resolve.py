@@ -348,7 +348,7 @@ def resolve_scenario(scenario: Scenario, require_binaries: bool = False) -> Reso
 
 
 def _build_command(fmu_path) -> str:
-    from robopid.fmu.builder import build_command
+    from robopid.fmus.build.builder import build_command
 
     return build_command(fmu_path)
 

@@ -24,7 +24,7 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 NAMES = {names!r}
 UNITS = {units!r}
 # pythonfmu 0.7's loader releases one reference to this module's globals per fmi2Instantiate
-# (a borrowed reference): keep some, and one more per instance (robopid.fmu.builder does the same)
+# (a borrowed reference): keep some, and one more per instance (robopid.fmus.build.builder does the same)
 _GLOBALS_REFS = [globals() for _ in range(16)]
 
 
@@ -99,7 +99,7 @@ def _build_stimulus_fmu(targets: Sequence[str], units: Sequence[str | None], tim
         data.write_text(json.dumps({"start": start_s, "step": step_s, "targets": list(targets),
                                     "values": [[float(v) for v in row] for row in samples]}))
         fmu = FmuBuilder.build_FMU(script, dest=dest_dir, project_files=[data])
-    from robopid.fmu.builder import put_status_shim
+    from robopid.fmus.build.builder import put_status_shim
 
     put_status_shim(fmu, _STIM_MODEL)  # so that it runs in hosts without Python too
     return Path(fmu)

@@ -13,8 +13,8 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from ..files import publish_zip
-from .variables import UNITS
+from ...files import publish_zip
+from ..runtime.variables import UNITS
 
 #: Capability flags set on the CoSimulation element.
 CAPABILITIES = {
@@ -53,7 +53,7 @@ def complete_model_description(root: ET.Element, variables, *, description: str,
 
     Parameters:
         root: parsed ``fmiModelDescription`` element.
-        variables: the FMU's :class:`~robopid.fmu.variables.Variable` table, in
+        variables: the FMU's :class:`~robopid.fmus.runtime.variables.Variable` table, in
             value-reference order (as the slave registered it).
         description, author, version, license, generation_tool: model metadata.
         default_experiment: (startTime, stopTime, stepSize), s.

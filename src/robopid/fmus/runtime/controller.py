@@ -67,10 +67,10 @@ class ControllerSlave(ArrayIOSlave):
         super().__init__(**kwargs)
         import numpy as np
 
-        from ..control import kernels
-        from ..control.computed_torque import ComputedTorqueController
-        from ..control.tuning import lambda_tuning
-        from ..dynamics.rodrigues import Robot
+        from ...control import kernels
+        from ...control.computed_torque import ComputedTorqueController
+        from ...control.tuning import lambda_tuning
+        from ...dynamics.rodrigues import Robot
         from .robot_json import chain_from_dict
 
         self._np = np

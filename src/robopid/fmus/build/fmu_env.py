@@ -1,8 +1,8 @@
 """``robopid fmu-env``: prepare FMUs for another Python installation or another machine.
 
 In a host without Python the status shim starts the interpreter named by a Python record
-(:mod:`robopid.fmu.python_record`). An FMU carries the record of the Python that built it; on
-another machine, or for another Python, :func:`prepare_fmu_python`
+(:mod:`robopid.fmus.build.python_record`). An FMU carries the record of the Python that built
+it; on another machine, or for another Python, :func:`prepare_fmu_python`
 
 An SSP archive (``.ssp``) is prepared as a whole: every FMU inside it.
 
@@ -25,8 +25,9 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import RobopidError
-from ..files import publish, publish_zip
+from ...errors import RobopidError
+from ...files import publish, publish_zip
+from ..runtime.slave_base import _version_tuple
 from .python_record import (
     RECORD_NAME,
     PythonRecord,
@@ -34,7 +35,6 @@ from .python_record import (
     describe_python,
     user_record_path,
 )
-from .slave_base import _version_tuple
 
 #: Where a record can be written: inside the FMU, per user, or a file of the caller's.
 TARGETS = ("fmu", "user", "file")
@@ -75,7 +75,7 @@ class PreparedFmu:
 
 
 def _fmu_requirements(fmu: Path) -> list:
-    from ..untrusted import check_archive
+    from ...untrusted import check_archive
 
     try:
         with zipfile.ZipFile(fmu) as archive:
@@ -211,7 +211,7 @@ def prepare_fmu_python(fmu, python, target: str = "fmu", output=None, install: b
 def _prepare_archive(ssp: Path, python, target: str, output, install: bool, say) -> PreparedFmu:
     """Every FMU inside an SSP archive (``resources/*.fmu``): records rewritten in place."""
     with tempfile.TemporaryDirectory(prefix="robopid-fmu-env-") as tmp:
-        from ..untrusted import check_archive
+        from ...untrusted import check_archive
 
         try:
             with zipfile.ZipFile(ssp) as archive:

@@ -1,7 +1,7 @@
 """The variable tables of the plant and controller FMUs: declared once, used everywhere.
 
 One :class:`Variable` row per FMI scalar variable. From these tables the slaves register their
-pythonfmu variables (value references = row order), :mod:`robopid.fmu.model_description`
+pythonfmu variables (value references = row order), :mod:`robopid.fmus.build.model_description`
 writes units, descriptions and the ModelStructure into modelDescription.xml, and
 ``docs/fmus.md`` is generated (:func:`markdown_table`).
 

@@ -1,11 +1,12 @@
-"""The status shim: the FMI binary that lets a robopid FMU return ``fmi2Error`` (Linux).
+"""The status shim, build side: the FMI binary that lets a robopid FMU return ``fmi2Error`` (Linux).
 
 pythonfmu 0.7's binary can return only fmi2OK, fmi2Discard or fmi2Fatal. ``status_shim.c``
 (next to this file) wraps it: the FMU's ``binaries/linux64/<modelIdentifier>.so`` becomes the
 shim, pythonfmu's binary moves to ``binaries/linux64/pythonfmu-export.so``, and each call
 returns the worse of the wrapped binary's status and the most severe status the slave logged
 during the call. The slaves use that channel only when the shim is loaded
-(:func:`shim_loaded`); otherwise they keep pythonfmu's own statuses (docs/reliability.md).
+(:func:`robopid.fmus.runtime.status_shim.shim_loaded`, the runtime side); otherwise they keep
+pythonfmu's own statuses (docs/reliability.md).
 
 The shim is compiled at FMU build time with the machine's C compiler (``$CC``, ``cc``,
 ``gcc`` or ``clang``; or ``python -m ziglang cc`` if the ``ziglang`` package is installed) and
@@ -14,7 +15,6 @@ cached per user, keyed by source and compiler.
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import os
 import shlex
@@ -24,16 +24,13 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..errors import RobopidError
+from ...errors import RobopidError
+from ..runtime.status_shim import ABI, PLATFORM, platform_ok  # noqa: F401  (ABI: the shim's contract)
 
 #: The C source of the shim.
 SOURCE = Path(__file__).with_name("status_shim.c")
 #: Name of pythonfmu's binary inside the FMU once the shim takes its place.
 WRAPPED_BINARY = "pythonfmu-export.so"
-#: Platform folder the shim is built for (pythonfmu's naming).
-PLATFORM = "linux64"
-#: Value of the shim's ``robopid_status_shim_abi()``.
-ABI = 1
 #: Build modes of :func:`shim_for_build`.
 MODES = ("auto", "on", "off")
 #: Compiler flags (a plain C99 shared library, only the fmi2 functions exported).
@@ -43,10 +40,6 @@ LIBS = ("-ldl", "-pthread")
 
 class StatusShimError(RobopidError, RuntimeError):
     """The status shim could not be built (no C compiler, or the compiler failed)."""
-
-
-def _platform_ok() -> bool:
-    return sys.platform.startswith("linux") and ctypes.sizeof(ctypes.c_void_p) == 8
 
 
 def find_compiler() -> list | None:
@@ -88,7 +81,7 @@ def compile_shim(compiler: list | None = None) -> bytes:
 
     Raises :class:`StatusShimError` naming the compiler and its message if it cannot be built.
     """
-    if not _platform_ok():
+    if not platform_ok():
         raise StatusShimError(f"the status shim is built for 64-bit Linux only, this is {sys.platform}")
     compiler = compiler or find_compiler()
     if compiler is None:
@@ -149,25 +142,3 @@ def shim_entries(entries: dict, model_identifier: str, shim: bytes) -> dict:
     out[f"binaries/{PLATFORM}/{WRAPPED_BINARY}"] = entries[name]
     out[name] = shim
     return out
-
-
-def shim_loaded(resources: str, model_identifier: str) -> bool:
-    """True if this process runs the FMU whose resources are ``resources`` through the shim.
-
-    Looks for an already loaded ``binaries/*/<modelIdentifier>.so`` beside ``resources`` that
-    exports ``robopid_status_shim_abi`` returning :data:`ABI` (never loads a library).
-    """
-    if not resources or not _platform_ok():
-        return False
-    path = os.path.join(os.path.dirname(os.path.abspath(resources)), "binaries", PLATFORM,
-                        model_identifier + ".so")
-    if not os.path.isfile(path):
-        return False
-    try:
-        library = ctypes.CDLL(path, mode=getattr(os, "RTLD_NOLOAD", 0) | ctypes.RTLD_LOCAL)
-        function = library.robopid_status_shim_abi
-    except (OSError, AttributeError):
-        return False
-    function.argtypes = []
-    function.restype = ctypes.c_int
-    return function() == ABI

@@ -125,7 +125,7 @@ class EnginePlantSlave(TableSlave):
 
     def _prepared_engine(self):
         """The engine with the current parameters (rebuilt only when an option changed)."""
-        from ..engines import create_engine
+        from ...engines import create_engine
 
         options = self.engine_options()
         key = tuple(sorted(options.items()))

@@ -40,8 +40,8 @@ def chain_from_dict(data: dict):
     """Rebuild the ChainModel written by :func:`chain_to_dict` (validated by ChainModel)."""
     import numpy as np
 
-    from ..dynamics.model import ChainModel
-    from ..errors import RobotDescriptionError
+    from ...dynamics.model import ChainModel
+    from ...errors import RobotDescriptionError
 
     if data.get("format") != ROBOT_FORMAT:
         raise RobotDescriptionError(

@@ -30,7 +30,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import RobopidError
+from ...errors import RobopidError
 
 #: The record's file name inside an FMU's ``resources/`` (the shim's PYTHON_RECORD).
 RECORD_NAME = "robopid_python.cfg"

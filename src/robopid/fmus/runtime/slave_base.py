@@ -5,17 +5,17 @@
 * checks its Python requirements at instantiation and fails with a message naming what is
   missing (the host sees a failed ``fmi2Instantiate`` and that log line, not a crash);
 * reads the robot description (a serialized ChainModel, JSON) from the FMU's resources;
-* registers its variables from a :mod:`robopid.fmu.variables` table, storing each group in a
-  per-instance array (nothing is shared between instances);
+* registers its variables from a :mod:`robopid.fmus.runtime.variables` table, storing each group
+  in a per-instance array (nothing is shared between instances);
 * implements whole-state get/set and JSON serialization (no pickle);
 * answers every bad call with a message naming the variable and value (docs/reliability.md).
 
 How a refusal reaches the host depends on the binary in front of the slave (docs/reliability.md):
 
-* **with the status shim** (:mod:`robopid.fmu.status_shim`, the default on Linux): a call returns
-  the most severe status the slave *logged* during it. A refused parameter, a call in the wrong
-  state, an unknown value reference or a refused input logs an error and returns normally:
-  the host gets ``fmi2Error``, the instance stays alive (``fmi2Reset``, ``fmi2SetFMUstate``,
+* **with the status shim** (:mod:`robopid.fmus.runtime.status_shim`, the default on Linux): a
+  call returns the most severe status the slave *logged* during it. A refused parameter, a call
+  in the wrong state, an unknown value reference or a refused input logs an error and returns
+  normally: the host gets ``fmi2Error``, the instance stays alive (``fmi2Reset``, ``fmi2SetFMUstate``,
   ``fmi2FreeInstance`` work). A step that can be retried logs at discard level and returns
   False: ``fmi2Discard``.
 * **with pythonfmu 0.7's binary alone**: ``do_step`` returning False gives ``fmi2Discard`` and
@@ -44,7 +44,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Integer, Real, String
 
-from ..errors import RobopidError, RobotDescriptionError
+from ...errors import RobopidError, RobotDescriptionError
 from .status_shim import shim_loaded
 
 #: Python packages the FMUs need at run time: (import name, minimum version).
@@ -262,8 +262,8 @@ def requirement_message(fmu_name: str, problems) -> str:
 RUNTIME_MODULES = (
     "robopid.errors", "robopid.dynamics.model", "robopid.dynamics.kernels",
     "robopid.dynamics.rodrigues", "robopid.dynamics.integrators", "robopid.control.pid",
-    "robopid.control.tuning", "robopid.control.computed_torque", "robopid.fmu.robot_json",
-    "robopid.fmu.variables", "robopid.fmu.plant", "robopid.fmu.controller",
+    "robopid.control.tuning", "robopid.control.computed_torque", "robopid.fmus.runtime.robot_json",
+    "robopid.fmus.runtime.variables", "robopid.fmus.runtime.plant", "robopid.fmus.runtime.controller",
 )
 
 

@@ -2,17 +2,20 @@
 
 An FMU's ``resources/robopid/`` holds these files and nothing else: the slaves and every module
 they import, at module level or inside a function (the import closure of :data:`SLAVE_MODULES`),
-with no build-time code (the builder, this list, the status shim's C source, ``fmu-env``,
-the Python record) and nothing above the master. ``tests/test_fmu_slaves.py`` recomputes the closure from the sources and checks it
-equals this list, so moving a module or adding an import cannot change silently what an FMU
-carries. All robopid FMUs of one process share the first one's package, so every FMU carries
-the files of every slave (the engine plants' too).
+that is the package ``robopid.fmus.runtime`` and what it needs, never ``robopid.fmus.build``
+(the builder, this list, the status shim's build side and C source, ``fmu-env``, the Python
+record) nor anything above the master. ``tests/test_fmu_slaves.py`` recomputes the closure
+from the sources and checks it equals this list, so moving a module or adding an import cannot
+change silently what an FMU carries. All robopid FMUs of one process share the first one's
+package, so every FMU carries the files of every slave (the engine plants' too).
 """
 
 from __future__ import annotations
 
-#: The slave modules an FMU's script imports (robopid.fmu.builder).
-SLAVE_MODULES = ("robopid.fmu.plant", "robopid.fmu.controller", "robopid.fmu.engine_plant")
+#: The slave modules an FMU's script imports (robopid.fmus.build.builder).
+SLAVE_MODULES = (
+    "robopid.fmus.runtime.plant", "robopid.fmus.runtime.controller", "robopid.fmus.runtime.engine_plant",
+)
 
 #: Package files (relative to the robopid package folder) every FMU carries.
 SHIPPED_FILES = (
@@ -24,8 +27,9 @@ SHIPPED_FILES = (
     "dynamics/rodrigues.py",
     "engines/__init__.py", "engines/base.py", "engines/mujoco_engine.py", "engines/pinocchio_engine.py",
     "engines/rodrigues_engine.py",
-    "fmu/__init__.py", "fmu/controller.py", "fmu/engine_plant.py", "fmu/plant.py", "fmu/robot_json.py",
-    "fmu/slave_base.py", "fmu/status_shim.py", "fmu/variables.py",
+    "fmus/__init__.py", "fmus/runtime/__init__.py", "fmus/runtime/controller.py",
+    "fmus/runtime/engine_plant.py", "fmus/runtime/plant.py", "fmus/runtime/robot_json.py",
+    "fmus/runtime/slave_base.py", "fmus/runtime/status_shim.py", "fmus/runtime/variables.py",
     # engines.base loads a URDF when no chain is given (never inside an FMU, which passes its chain)
     "robots/__init__.py", "robots/urdf.py", "robots/xacro_expand.py",
 )

@@ -64,8 +64,8 @@ class PlantSlave(ArrayIOSlave):
         super().__init__(**kwargs)
         import numpy as np
 
-        from ..dynamics import integrators, kernels
-        from ..dynamics.rodrigues import Robot
+        from ...dynamics import integrators, kernels
+        from ...dynamics.rodrigues import Robot
         from .robot_json import chain_from_dict
 
         self._np = np

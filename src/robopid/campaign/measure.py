@@ -24,10 +24,12 @@ STATUSES = ("done", "diverged", "failed")
 #: Metrics of the whole run (one number per run), with their meaning and unit kind.
 AGGREGATE_METRICS = {
     "overshoot_pct": "largest overshoot over the joints, % of the step",
+    "rise_time_s": "largest 10-90 % rise time over the joints, s",
     "settling_time_s": "largest settling time over the joints (2 % band, from the step), s; empty if a joint did not settle",
+    "steady_state_error": "largest |steady-state error| over the joints, rad; empty if a joint did not settle",
     "iae": "integral of |e| summed over the joints, from the step, rad·s",
-    "ss_error": "largest |steady-state error| over the joints, rad",
     "disturbance_peak": "largest deviation after the load disturbance over the joints, rad",
+    "recovery_time_s": "largest recovery time after the load disturbance over the joints, s",
     "peak_torque": "largest |τ| over the joints and the whole run, N·m",
     "max_abs_q": "largest |q| over the joints and the whole run, rad",
 }
@@ -77,6 +79,12 @@ def _number(x) -> float | None:
     return None if math.isnan(x) else x
 
 
+def _largest(values) -> float | None:
+    """The largest of the defined (not NaN) values, or None."""
+    defined = [float(v) for v in values if not math.isnan(float(v))]
+    return max(defined) if defined else None
+
+
 def measure(results, spec: Mapping) -> dict:
     """One run's status and metrics from its Results (``spec``: :func:`measure_spec`).
 
@@ -120,10 +128,11 @@ def measure(results, spec: Mapping) -> dict:
     settled = all(m.settled for m in per_joint.values())
     row["overshoot_pct"] = _number(max(m.overshoot_pct for m in per_joint.values()))
     row["settling_time_s"] = _number(max(m.settling_time_s for m in per_joint.values())) if settled else None
+    row["rise_time_s"] = _largest(m.rise_time_s for m in per_joint.values())
     row["iae"] = _number(sum(m.iae for m in per_joint.values()))
-    row["ss_error"] = (_number(max(abs(m.steady_state_error) for m in per_joint.values())) if settled else None)
-    peaks = [abs(m.disturbance_peak) for m in per_joint.values() if math.isfinite(m.disturbance_peak)]
-    row["disturbance_peak"] = _number(max(peaks)) if peaks else None
+    row["steady_state_error"] = (_number(max(abs(m.steady_state_error) for m in per_joint.values())) if settled else None)
+    row["disturbance_peak"] = _largest(abs(m.disturbance_peak) for m in per_joint.values())
+    row["recovery_time_s"] = _largest(m.recovery_time_s for m in per_joint.values())
     row["settled"] = settled
     for j, m in per_joint.items():
         row[f"overshoot_pct[{j}]"] = _number(m.overshoot_pct)

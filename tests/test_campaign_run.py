@@ -1,0 +1,312 @@
+"""Campaign runs (issue #14): a campaign point is the plain scenario run, bit for bit; the same seed
+gives the same table; local with 1 and 2 workers and Dask give identical tables; --resume after
+SIGINT completes the table with no duplicates; a worker killed mid-run is survived; bad files are
+one-line errors naming the key; nothing is left in the temp folder or the process table.
+
+The references are independent of the campaign code: the scenario runner (`run_scenario`, one
+variant per point, its own process per variant) and `robopid.metrics.metrics_table` applied to
+its results.csv.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robopid.campaign import load_campaign, run_points
+from robopid.campaign.runner import run_campaign
+from robopid.campaign.table import RunTable
+from robopid.metrics import metrics_table
+from robopid.results import columns_of, read_results_csv
+from robopid.runs import run_scenario
+
+pytestmark = pytest.mark.fmu
+
+
+def scenario_text(fmus, *, stop=0.6, step=0.005, disturbance=0.45, variants=()) -> str:
+    text = f"""
+[scenario]
+name = "campaign_base"
+
+[components.plant]
+fmu = "{fmus['plant']}"
+[components.plant.parameters]
+q0 = [0.0, 0.7853981633974483, 0.0]
+qd0 = [0.0, 0.0, 0.0]
+mass_factor = [1.0, 1.0, 1.0]
+
+[components.controller]
+fmu = "{fmus['controller']}"
+[components.controller.parameters]
+lambda = 0.1
+
+[[stimuli]]
+target = "controller.q_ref"
+kind = "constant"
+value = [1.0, 1.0, 1.0]
+
+[[stimuli]]
+target = "plant.tau_dist[1]"
+kind = "step"
+time = {disturbance!r}
+before = 0.0
+after = 1.0
+
+[experiment]
+start = 0.0
+stop = {stop!r}
+step = {step!r}
+algorithm = "gauss-seidel"
+
+[record]
+variables = ["plant.q", "controller.tau"]
+every = 1
+
+[metrics]
+joints = [1, 2, 3]
+reference = [1.0, 1.0, 1.0]
+disturbance_time = {disturbance!r}
+"""
+    for label, values in variants:
+        text += f'\n[[variants]]\nlabel = "{label}"\n' + "".join(f'"{k}" = {v!r}\n' for k, v in values.items())
+    return text
+
+
+def write_campaign(tmp_path: Path, fmus, body: str, name="c", **scenario) -> Path:
+    (tmp_path / "base.toml").write_text(scenario_text(fmus, **scenario))
+    path = tmp_path / f"{name}.toml"
+    path.write_text(f'[campaign]\nname = "{name}"\nscenario = "base.toml"\n' + body)
+    return path
+
+
+GRID = """
+[[axes]]
+parameter = "controller.lambda"
+values = [0.05, 0.1]
+[[axes]]
+parameter = "plant.mass_factor"
+values = [1.0, 1.25]
+"""
+
+MONTE_CARLO = """
+[[axes]]
+parameter = "controller.lambda"
+values = [0.1]
+[monte_carlo]
+samples = 5
+seed = {seed}
+method = "{method}"
+[monte_carlo.parameters]
+"plant.mass_factor[1]" = {{ distribution = "uniform", low = 0.7, high = 1.3 }}
+"plant.mass_factor[3]" = {{ distribution = "truncated_normal", mean = 1.0, std = 0.2, low = 0.7, high = 1.3 }}
+"""
+
+
+def table_rows(path: Path) -> list[dict]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_a_campaign_point_is_the_plain_scenario_run_bitwise(neuroarm3_fmus, tmp_path):
+    campaign_path = write_campaign(tmp_path, neuroarm3_fmus, GRID + "[traces]\nkeep_worst = 4\n")
+    report = run_campaign(campaign_path, tmp_path / "out", workers=2, progress=False)
+    assert report.exit_code == 0 and report.counts == {"done": 4, "diverged": 0, "failed": 0}
+    # the reference: the same points as variants of a plain scenario, run by the scenario runner
+    points = run_points(load_campaign(campaign_path))
+    variants = [(f"p{p.index}", {"controller.lambda": p.values["controller.lambda"],
+                                 "plant.mass_factor": [p.values["plant.mass_factor"]] * 3}) for p in points]
+    (tmp_path / "ref").mkdir()
+    ref_path = tmp_path / "ref" / "ref.toml"
+    ref_path.write_text(scenario_text(neuroarm3_fmus, variants=variants))
+    ref = run_scenario(ref_path, tmp_path / "ref" / "out", progress=False, workers=1)
+    assert ref.exit_code == 0
+    reference = read_results_csv(tmp_path / "ref" / "out" / "results.csv")
+    traces = sorted((tmp_path / "out" / "traces").glob("*.csv"))
+    assert len(traces) == 4
+    rows = {int(r["index"]): r for r in table_rows(report.table)}
+    for trace in traces:
+        index = int(trace.name[:4])
+        (label, results), = read_results_csv(trace).items()
+        expected = reference[f"p{index}"]
+        assert results.names == expected.names
+        assert np.array_equal(results.time, expected.time) and np.array_equal(results.values, expected.values)
+    # the table's metrics against metrics_table of the scenario's results (worst joint)
+    for index, row in rows.items():
+        table = metrics_table(columns_of([(f"p{index}", reference[f"p{index}"])]), [1.0, 1.0, 1.0],
+                              disturbance_time=0.45)
+        assert float(row["overshoot_pct"]) == max(m.metrics.overshoot_pct for m in table)
+        assert float(row["iae"]) == sum(m.metrics.iae for m in table)
+        tau = reference[f"p{index}"].values[:, [k for k, n in enumerate(reference[f"p{index}"].names) if "tau" in n]]
+        assert float(row["peak_torque"]) == np.max(np.abs(tau))
+        assert row["status"] == "done" and row["attempts"] == "1"
+        assert math.isfinite(float(row["ms_sampled"])) and float(row["mn"]) > 0
+
+
+def test_the_same_seed_gives_the_same_table_and_another_seed_another(neuroarm3_fmus, tmp_path):
+    a = write_campaign(tmp_path, neuroarm3_fmus, MONTE_CARLO.format(seed=7, method="latin_hypercube"), name="a")
+    b = write_campaign(tmp_path, neuroarm3_fmus, MONTE_CARLO.format(seed=7, method="latin_hypercube"), name="b")
+    c = write_campaign(tmp_path, neuroarm3_fmus, MONTE_CARLO.format(seed=8, method="latin_hypercube"), name="c")
+    tables = [run_campaign(p, tmp_path / p.stem, workers=2, progress=False).table for p in (a, b, c)]
+    assert tables[0].read_bytes() == tables[1].read_bytes()
+    first, third = table_rows(tables[0]), table_rows(tables[2])
+    assert len(first) == len(third) == 5 and [r["seed"] for r in first] == ["7"] * 5
+    assert all(x["plant.mass_factor[1]"] != y["plant.mass_factor[1]"] for x, y in zip(first, third))
+    assert all(x["overshoot_pct"] != y["overshoot_pct"] for x, y in zip(first, third))
+    assert (tmp_path / "a" / "histograms.png").is_file() and (tmp_path / "a" / "summary.md").is_file()
+
+
+def test_one_and_two_local_workers_and_dask_give_identical_tables(neuroarm3_fmus, tmp_path):
+    path = write_campaign(tmp_path, neuroarm3_fmus, GRID)
+    one = run_campaign(path, tmp_path / "one", workers=1, progress=False)
+    two = run_campaign(path, tmp_path / "two", workers=2, progress=False, force=True)
+    dask = run_campaign(path, tmp_path / "dask", workers=2, executor="dask", progress=False, force=True)
+    assert one.exit_code == two.exit_code == dask.exit_code == 0
+    assert one.table.read_bytes() == two.table.read_bytes() == dask.table.read_bytes()
+    assert (tmp_path / "one" / "maps.png").is_file()
+
+
+def _campaign_processes(marker: str) -> list:
+    """Processes whose command line or environment mention ``marker`` (this test's temp folder)."""
+    import psutil
+
+    found = []
+    for process in psutil.process_iter(["cmdline", "environ"]):
+        try:
+            info = process.info
+            text = " ".join(info["cmdline"] or []) + " " + " ".join(f"{k}={v}" for k, v in (info["environ"] or {}).items())
+            if marker in text and process.pid != os.getpid():
+                found.append(process)
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            pass
+    return found
+
+
+def _start(path: Path, out: Path, scratch: Path, *args) -> subprocess.Popen:
+    env = dict(os.environ, TMPDIR=str(scratch))
+    return subprocess.Popen([sys.executable, "-m", "robopid.cli", "campaign", str(path), "--out", str(out),
+                             "--no-progress", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, start_new_session=True)
+
+
+def _data_rows(table: Path) -> int:
+    try:
+        return max(0, len(table.read_text().splitlines()) - 1)
+    except OSError:
+        return 0
+
+
+def _wait(predicate, timeout_s=90.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+SLOW_GRID = """
+[[axes]]
+parameter = "controller.lambda"
+linspace = [0.1, 0.3, 4]
+[[axes]]
+parameter = "plant.mass_factor"
+linspace = [0.9, 1.2, 4]
+[traces]
+keep_worst = 1
+"""
+
+
+def test_resume_after_sigint_completes_the_table_with_no_duplicates(neuroarm3_fmus, tmp_path):
+    path = write_campaign(tmp_path, neuroarm3_fmus, SLOW_GRID, stop=1.5, step=0.001, disturbance=1.2)
+    out, scratch = tmp_path / "out", tmp_path / "scratch"
+    scratch.mkdir()
+    proc = _start(path, out, scratch, "--workers", "2")
+    try:
+        assert _wait(lambda: _data_rows(out / "runs.csv") >= 2), "no run finished"
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, stderr
+    assert "interrupted (SIGINT)" in stderr and "Traceback" not in stderr
+    kept = table_rows(out / "runs.csv")
+    assert 2 <= len(kept) < 16 and [int(r["index"]) for r in kept] == sorted({int(r["index"]) for r in kept})
+    assert list(scratch.iterdir()) == [] and _campaign_processes(str(scratch)) == []
+    again = subprocess.run([sys.executable, "-m", "robopid.cli", "campaign", str(path), "--out", str(out),
+                            "--no-progress", "--resume"], capture_output=True, text=True, timeout=300,
+                           env=dict(os.environ, TMPDIR=str(scratch)))
+    assert again.returncode == 0, again.stderr
+    assert f"{len(kept)} of 16 runs already in" in again.stderr
+    done = table_rows(out / "runs.csv")
+    assert [int(r["index"]) for r in done] == list(range(16))
+    assert all(r == k for r, k in zip(done, kept) if r["index"] in {x["index"] for x in kept})
+    fresh = run_campaign(path, tmp_path / "fresh", workers=1, progress=False)
+    assert fresh.table.read_bytes() == (out / "runs.csv").read_bytes()
+    assert list(scratch.iterdir()) == [] and _campaign_processes(str(scratch)) == []
+
+
+def test_a_worker_killed_mid_run_is_survived(neuroarm3_fmus, tmp_path):
+    import psutil
+
+    path = write_campaign(tmp_path, neuroarm3_fmus, SLOW_GRID, stop=1.5, step=0.001, disturbance=1.2)
+    out, scratch = tmp_path / "out", tmp_path / "scratch"
+    scratch.mkdir()
+    proc = _start(path, out, scratch, "--workers", "2")
+    try:
+        assert _wait(lambda: _data_rows(out / "runs.csv") >= 1), "no run finished"
+        workers = [p for p in psutil.Process(proc.pid).children(recursive=True) if p.is_running()]
+        assert workers, "the campaign should have worker processes"
+        workers[0].kill()  # SIGKILL in the middle of a run
+        stdout, stderr = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    rows = table_rows(out / "runs.csv")
+    assert [int(r["index"]) for r in rows] == list(range(16)) and {r["status"] for r in rows} == {"done"}
+    assert any(r["attempts"] == "2" for r in rows), "the killed worker's run was retried"
+    fresh = run_campaign(path, tmp_path / "fresh", workers=2, progress=False)
+    strip = lambda rs: [{k: v for k, v in r.items() if k != "attempts"} for r in rs]  # noqa: E731
+    assert strip(rows) == strip(table_rows(fresh.table))
+    assert list(scratch.iterdir()) == [] and _campaign_processes(str(scratch)) == []
+
+
+@pytest.mark.parametrize("body, key", [
+    ('[[axes]]\nparameter = "controller.lambdaa"\nvalues = [0.1]\n', "axes[1].parameter"),
+    ('[[axes]]\nparameter = "controller.lambda"\nlinspace = [0.1, 0.2, 0]\n', "axes[1].linspace"),
+    ('[monte_carlo]\nsamples = 3\nseed = 1\n[monte_carlo.parameters]\n'
+     '"plant.mass_factor[1]" = { distribution = "uniform", low = 2.0, high = 1.0 }\n', "monte_carlo.parameters"),
+])
+def test_a_bad_campaign_file_is_a_one_line_error_naming_the_key(neuroarm3_fmus, tmp_path, body, key):
+    path = write_campaign(tmp_path, neuroarm3_fmus, body)
+    result = subprocess.run([sys.executable, "-m", "robopid.cli", "campaign", str(path), "--out",
+                             str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    problems = [line for line in result.stderr.splitlines() if line.startswith("  ")]
+    assert len(problems) == 1 and key in problems[0] and str(path) in problems[0], result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "out" / "runs.csv").exists()
+
+
+def test_a_table_cut_short_by_a_crash_keeps_its_complete_rows(tmp_path):
+    table = RunTable(tmp_path, ["index", "label", "x", "status", "message"])
+    table.start({})
+    for k in range(3):
+        table.append({"index": k, "label": f"run {k}", "x": 0.1 * k, "status": "done", "message": ""})
+    table._fd, fd = None, table._fd
+    os.close(fd)
+    with (tmp_path / "runs.csv").open("a") as fh:
+        fh.write("3,run 3,0.3")  # a crash in the middle of a line
+    rows = RunTable(tmp_path, ["index", "label", "x", "status", "message"]).read_previous()
+    assert sorted(rows) == [0, 1, 2] and rows[2]["x"] == 0.1 * 2 and rows[1]["label"] == "run 1"

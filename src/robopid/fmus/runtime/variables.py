@@ -162,8 +162,8 @@ def plant_variables(joint_names, joint_types, gravity=(0.0, 0.0, -9.81)) -> list
     per_joint("q0", "parameter", "fixed", 0, "initial position of joint {j} ({joint})", start=0.0)
     per_joint("qd0", "parameter", "fixed", 1, "initial velocity of joint {j} ({joint})", start=0.0)
     per_joint("viscous_friction", "parameter", "fixed", 4, start=0.0,
-              text="viscous friction coefficient b at joint {j} ({joint}): torque -b qd "
-                   "(unmodelled effect, default off)")
+              text="viscous friction coefficient b >= 0 at joint {j} ({joint}): generalized force "
+                   "-b qd added to the equations of motion (unmodelled effect, default off)")
     per_joint("coulomb_friction", "parameter", "fixed", 3, start=0.0,
               text="Coulomb friction level Fc at joint {j} ({joint}): torque -Fc tanh(qd/vc), "
                    "vc = 1e-3 (unmodelled effect, default off)")

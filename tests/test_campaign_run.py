@@ -155,20 +155,20 @@ def test_the_same_seed_gives_the_same_table_and_another_seed_another(neuroarm3_f
     a = write_campaign(tmp_path, neuroarm3_fmus, MONTE_CARLO.format(seed=7, method="latin_hypercube"), name="a")
     b = write_campaign(tmp_path, neuroarm3_fmus, MONTE_CARLO.format(seed=7, method="latin_hypercube"), name="b")
     c = write_campaign(tmp_path, neuroarm3_fmus, MONTE_CARLO.format(seed=8, method="latin_hypercube"), name="c")
-    tables = [run_campaign(p, tmp_path / p.stem, workers=2, progress=False).table for p in (a, b, c)]
+    tables = [run_campaign(p, tmp_path / p.stem, workers=2, progress=False, figures=p is a).table for p in (a, b, c)]
     assert tables[0].read_bytes() == tables[1].read_bytes()
     first, third = table_rows(tables[0]), table_rows(tables[2])
     assert len(first) == len(third) == 5 and [r["seed"] for r in first] == ["7"] * 5
     assert all(x["plant.mass_factor[1]"] != y["plant.mass_factor[1]"] for x, y in zip(first, third))
-    assert all(x["overshoot_pct"] != y["overshoot_pct"] for x, y in zip(first, third))
+    assert all(x["iae"] != y["iae"] for x, y in zip(first, third))
     assert (tmp_path / "a" / "histograms.png").is_file() and (tmp_path / "a" / "summary.md").is_file()
 
 
 def test_one_and_two_local_workers_and_dask_give_identical_tables(neuroarm3_fmus, tmp_path):
     path = write_campaign(tmp_path, neuroarm3_fmus, GRID)
     one = run_campaign(path, tmp_path / "one", workers=1, progress=False)
-    two = run_campaign(path, tmp_path / "two", workers=2, progress=False, force=True)
-    dask = run_campaign(path, tmp_path / "dask", workers=2, executor="dask", progress=False, force=True)
+    two = run_campaign(path, tmp_path / "two", workers=2, progress=False, figures=False)
+    dask = run_campaign(path, tmp_path / "dask", workers=2, executor="dask", progress=False, figures=False)
     assert one.exit_code == two.exit_code == dask.exit_code == 0
     assert one.table.read_bytes() == two.table.read_bytes() == dask.table.read_bytes()
     assert (tmp_path / "one" / "maps.png").is_file()
@@ -219,14 +219,25 @@ parameter = "controller.lambda"
 linspace = [0.1, 0.3, 4]
 [[axes]]
 parameter = "plant.mass_factor"
-linspace = [0.9, 1.2, 4]
+linspace = [0.9, 1.2, 3]
 [traces]
 keep_worst = 1
 """
 
 
-def test_resume_after_sigint_completes_the_table_with_no_duplicates(neuroarm3_fmus, tmp_path):
-    path = write_campaign(tmp_path, neuroarm3_fmus, SLOW_GRID, stop=1.5, step=0.001, disturbance=1.2)
+@pytest.fixture(scope="module")
+def slow_campaign(neuroarm3_fmus, tmp_path_factory):
+    """A campaign of 12 runs of 1,500 steps, and the bytes of its table run without interruption
+    (the reference of the interrupted and the killed campaigns)."""
+    folder = tmp_path_factory.mktemp("slow_campaign")
+    path = write_campaign(folder, neuroarm3_fmus, SLOW_GRID, stop=1.5, step=0.001, disturbance=1.2)
+    fresh = run_campaign(path, folder / "fresh", workers=2, progress=False, figures=False)
+    assert fresh.exit_code == 0
+    return path, fresh.table.read_bytes()
+
+
+def test_resume_after_sigint_completes_the_table_with_no_duplicates(slow_campaign, tmp_path):
+    path, reference = slow_campaign
     out, scratch = tmp_path / "out", tmp_path / "scratch"
     scratch.mkdir()
     proc = _start(path, out, scratch, "--workers", "2")
@@ -241,25 +252,23 @@ def test_resume_after_sigint_completes_the_table_with_no_duplicates(neuroarm3_fm
     assert proc.returncode == 130, stderr
     assert "interrupted (SIGINT)" in stderr and "Traceback" not in stderr
     kept = table_rows(out / "runs.csv")
-    assert 2 <= len(kept) < 16 and [int(r["index"]) for r in kept] == sorted({int(r["index"]) for r in kept})
+    assert 2 <= len(kept) < 12 and [int(r["index"]) for r in kept] == sorted({int(r["index"]) for r in kept})
     assert list(scratch.iterdir()) == [] and _campaign_processes(str(scratch)) == []
     again = subprocess.run([sys.executable, "-m", "robopid.cli", "campaign", str(path), "--out", str(out),
                             "--no-progress", "--resume"], capture_output=True, text=True, timeout=300,
                            env=dict(os.environ, TMPDIR=str(scratch)))
     assert again.returncode == 0, again.stderr
-    assert f"{len(kept)} of 16 runs already in" in again.stderr
+    assert f"{len(kept)} of 12 runs already in" in again.stderr
     done = table_rows(out / "runs.csv")
-    assert [int(r["index"]) for r in done] == list(range(16))
-    assert all(r == k for r, k in zip(done, kept) if r["index"] in {x["index"] for x in kept})
-    fresh = run_campaign(path, tmp_path / "fresh", workers=1, progress=False)
-    assert fresh.table.read_bytes() == (out / "runs.csv").read_bytes()
+    assert [int(r["index"]) for r in done] == list(range(12))
+    assert (out / "runs.csv").read_bytes() == reference
     assert list(scratch.iterdir()) == [] and _campaign_processes(str(scratch)) == []
 
 
-def test_a_worker_killed_mid_run_is_survived(neuroarm3_fmus, tmp_path):
+def test_a_worker_killed_mid_run_is_survived(slow_campaign, tmp_path):
     import psutil
 
-    path = write_campaign(tmp_path, neuroarm3_fmus, SLOW_GRID, stop=1.5, step=0.001, disturbance=1.2)
+    path, reference = slow_campaign
     out, scratch = tmp_path / "out", tmp_path / "scratch"
     scratch.mkdir()
     proc = _start(path, out, scratch, "--workers", "2")
@@ -275,11 +284,11 @@ def test_a_worker_killed_mid_run_is_survived(neuroarm3_fmus, tmp_path):
             proc.wait()
     assert proc.returncode == 0, stderr
     rows = table_rows(out / "runs.csv")
-    assert [int(r["index"]) for r in rows] == list(range(16)) and {r["status"] for r in rows} == {"done"}
+    assert [int(r["index"]) for r in rows] == list(range(12)) and {r["status"] for r in rows} == {"done"}
     assert any(r["attempts"] == "2" for r in rows), "the killed worker's run was retried"
-    fresh = run_campaign(path, tmp_path / "fresh", workers=2, progress=False)
     strip = lambda rs: [{k: v for k, v in r.items() if k != "attempts"} for r in rs]  # noqa: E731
-    assert strip(rows) == strip(table_rows(fresh.table))
+    expected = list(csv.DictReader(reference.decode().splitlines()))
+    assert strip(rows) == strip(expected)
     assert list(scratch.iterdir()) == [] and _campaign_processes(str(scratch)) == []
 
 

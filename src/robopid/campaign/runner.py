@@ -13,6 +13,7 @@ The output folder (docs/campaigns.md):
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -48,6 +49,8 @@ class CampaignReport:
     resumed: int = 0
     interrupted_by: str | None = None
     wall_time_s: float = 0.0
+    #: the master's step loops of the runs of this call, summed, s (measured in the workers)
+    stepping_time_s: float = 0.0
 
     @property
     def exit_code(self) -> int:
@@ -143,7 +146,7 @@ def _check_owner(out_dir: Path, campaign, force: bool) -> dict:
 
 def run_campaign(campaign, out_dir, *, workers: int | None = None, executor: str = "local",
                  scheduler_address: str | None = None, resume: bool = False, force: bool = False,
-                 progress: bool = True) -> CampaignReport:
+                 progress: bool = True, figures: bool = True) -> CampaignReport:
     """Run a campaign (a :class:`robopid.campaign.Campaign` or the path of its file).
 
     Parameters
@@ -158,6 +161,8 @@ def run_campaign(campaign, out_dir, *, workers: int | None = None, executor: str
     resume : bool
         Keep the rows of an earlier run of the same campaign and scenario files (by SHA-256) and
         run only the missing and the failed ones.
+    figures : bool
+        Draw the maps and plots (summary.md and the table are always written).
 
     Returns
     -------
@@ -189,7 +194,8 @@ def run_campaign(campaign, out_dir, *, workers: int | None = None, executor: str
         _refuse(campaign, str(exc))
     try:
         previous = _check_owner(out_dir, campaign, force)
-        return _run(campaign, points, out_dir, previous, workers, executor, scheduler_address, resume, progress)
+        return _run(campaign, points, out_dir, previous, workers, executor, scheduler_address, resume, progress,
+                    figures)
     finally:
         lock.__exit__(None, None, None)
 
@@ -217,7 +223,7 @@ class _Bar:
 
 
 def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, scheduler_address, resume,
-         progress) -> CampaignReport:
+         progress, figures) -> CampaignReport:
     from robopid.runs.executors import default_workers
     from robopid.runs.pool import make_pool
 
@@ -259,10 +265,12 @@ def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, sch
     bar = _Bar(campaign.name, len(points), len(kept), progress)
     interrupted_by = None
     traces: dict = {}
+    stepping = [0.0]
 
     def on_result(result) -> None:
         point = todo[result.index]
         value = dict(result.value or {})
+        stepping[0] += float(value.get("stepping_wall_s") or 0.0)
         if result.status != "done":  # the worker died twice, or the task could not run
             value = {"status": "failed", "message": result.message}
         row = {"index": point.index, "label": point.label, "sample": point.sample, "seed": point.seed,
@@ -285,8 +293,9 @@ def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, sch
     finally:
         bar.close()
         table.finish()
-    return _report(campaign, points, out_dir, table, traces, len(kept), interrupted_by,
-                   time.perf_counter() - started, joints)
+    report = _report(campaign, points, out_dir, table, traces, len(kept), interrupted_by,
+                     time.perf_counter() - started, joints, figures)
+    return dataclasses.replace(report, stepping_time_s=stepping[0])
 
 
 def _keep_traces(campaign, points, table: RunTable, pool, spec, bound) -> dict:
@@ -339,7 +348,8 @@ def select_traces(rows: dict, by: str, keep_worst: int) -> list[int]:
     return chosen
 
 
-def _report(campaign, points, out_dir, table, traces, resumed, interrupted_by, wall_time_s, joints) -> CampaignReport:
+def _report(campaign, points, out_dir, table, traces, resumed, interrupted_by, wall_time_s, joints,
+            draw: bool = True) -> CampaignReport:
     from robopid.reports.campaign_summary import campaign_summary
     from robopid.reports.maps import campaign_figures
 
@@ -347,7 +357,7 @@ def _report(campaign, points, out_dir, table, traces, resumed, interrupted_by, w
     counts = {status: sum(1 for r in rows if r.get("status") == status) for status in ("done", "diverged", "failed")}
     figures: list = []
     problems: list[str] = []
-    if rows and interrupted_by is None:
+    if rows and interrupted_by is None and draw:
         figures, problems = campaign_figures(campaign, rows, traces, out_dir, joints)
     summary = out_dir / "summary.md"
     write_text_atomic(summary, campaign_summary(campaign, points, rows, counts, figures, problems, out_dir,

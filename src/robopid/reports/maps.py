@@ -148,8 +148,7 @@ def plot_maps(rows, x_axis, y_axis, out_png, *, units, limits: Mapping[str, floa
         shown = np.ma.masked_invalid(np.where(np.isinf(worst), np.nan, worst))
         import matplotlib as mpl
 
-        cmap = mpl.colormaps["viridis"].copy()
-        cmap.set_bad("#d9d9d9")
+        cmap = mpl.colormaps["viridis"].with_extremes(bad="#d9d9d9")
         mesh = ax.pcolormesh(xe, ye, shown, cmap=cmap, shading="flat")
         fig.colorbar(mesh, ax=ax, label=f"{label} ({unit}), worst of the cell")
         _hatch(ax, xe, ye, np.isinf(worst), "..", "#555555")  # finished runs with no value (not settled)

@@ -1,0 +1,112 @@
+"""Campaign executors (issue #14) on a 64-run grid of paper_fig6-length runs.
+
+    python benchmarks/bench_campaign.py [--repeats 1]
+
+The grid is λ (8 values, 0.08-0.5 s) × a common plant mass factor (8 values, 0.8-1.5) over the
+paper's Fig. 6 scenario (NeuroArm-3, 5,000 macro steps of 1 ms). It is run side by side, in one
+process, with the local executor on 1 and on 2 workers and with Dask (a LocalCluster of 2 worker
+processes), ``--repeats`` times each, alternating. Printed, as medians:
+
+(a) the per-run efficiency: stepping time ÷ wall time per run on one worker (target ≥ 0.8). The
+    stepping time of a run is the master's step loop alone (from the end of initialization to
+    the last step), measured in the worker; the wall time per run is the campaign's wall time
+    (pool start, the runs, the table; no figures) divided by the number of runs;
+(b) the speed-up from 1 to 2 local workers (target ≥ 1.8× on this 2-core machine);
+(c) Dask with 2 workers against the local executor with 2 (target ≤ 1.15× its wall time);
+(d) what these say about a cluster: the wall time's model T(N) = T_start + R·(t_run + t_over)/N
+    + R·t_sched, with the per-run overhead t_over and the scheduler cost per task t_sched
+    measured here.
+The tables of all executors are checked byte-identical.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+CAMPAIGN = """
+[campaign]
+name = "bench_grid"
+scenario = "{scenario}"
+[[axes]]
+parameter = "controller.lambda"
+linspace = [0.08, 0.5, 8]
+[[axes]]
+parameter = "plant.mass_factor"
+linspace = [0.8, 1.5, 8]
+[traces]
+keep_worst = 0
+"""
+
+
+def run_once(path: Path, out: Path, executor: str, workers: int) -> dict:
+    """One campaign run: wall time (s), the summed stepping time of its runs (s), the table bytes."""
+    from robopid.campaign.runner import run_campaign
+
+    t0 = time.perf_counter()
+    report = run_campaign(path, out, workers=workers, executor=executor, progress=False, figures=False, force=True)
+    wall = time.perf_counter() - t0
+    return {"wall_s": wall, "stepping_s": report.stepping_time_s, "runs": len(report.rows),
+            "table": report.table.read_bytes()}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=1)
+    args = parser.parse_args()
+    from robopid.fmus.build.builder import build_robot_fmus
+
+    with tempfile.TemporaryDirectory(prefix="robopid-bench-campaign-") as tmp:
+        tmp = Path(tmp)
+        plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=tmp / "fmus")
+        scenario = (ROOT / "scenarios" / "paper_fig6.toml").read_text()
+        scenario = scenario.replace("../fmus/NeuroArm3Plant.fmu", str(plant)).replace(
+            "../fmus/NeuroArm3Controller.fmu", str(controller))
+        (tmp / "fig6.toml").write_text(scenario)
+        path = tmp / "grid.toml"
+        path.write_text(CAMPAIGN.format(scenario="fig6.toml"))
+        cases = [("local", 1), ("local", 2), ("dask", 2)]
+        measured: dict = {case: [] for case in cases}
+        tables = {}
+        for repeat in range(args.repeats):
+            for executor, workers in cases:
+                result = run_once(path, tmp / f"out-{executor}-{workers}", executor, workers)
+                measured[(executor, workers)].append(result)
+                tables[(executor, workers)] = result["table"]
+                print(f"  repeat {repeat + 1}: {executor} × {workers}: {result['wall_s']:.2f} s for "
+                      f"{result['runs']} runs (stepping {result['stepping_s']:.2f} s in all)", flush=True)
+        identical = len(set(tables.values())) == 1
+        med = {case: statistics.median(r["wall_s"] for r in rs) for case, rs in measured.items()}
+        runs = measured[cases[0]][0]["runs"]
+        stepping_per_run = statistics.median(r["stepping_s"] for r in measured[("local", 1)]) / runs
+        wall_per_run_1 = med[("local", 1)] / runs
+        efficiency = stepping_per_run / wall_per_run_1
+        speedup = med[("local", 1)] / med[("local", 2)]
+        dask_ratio = med[("dask", 2)] / med[("local", 2)]
+        overhead_per_run = wall_per_run_1 - stepping_per_run
+        sched_per_run = max(0.0, (med[("dask", 2)] - med[("local", 2)]) / runs * 2)
+        print(f"runs: {runs} of 5,000 macro steps; medians of {args.repeats} repeat(s); tables identical: {identical}")
+        print(f"(a) per-run efficiency on 1 worker: stepping {stepping_per_run * 1e3:.0f} ms / wall "
+              f"{wall_per_run_1 * 1e3:.0f} ms per run = {efficiency:.2f}  (target >= 0.8)")
+        print(f"(b) speed-up 1 -> 2 local workers: {med[('local', 1)]:.2f} s / {med[('local', 2)]:.2f} s = "
+              f"{speedup:.2f}x  (target >= 1.8x)")
+        print(f"(c) Dask 2 workers / local 2 workers: {med[('dask', 2)]:.2f} s / {med[('local', 2)]:.2f} s = "
+              f"{dask_ratio:.2f}x  (target <= 1.15x)")
+        print(f"(d) model T(N) = T_start + R (t_run + t_over) / N + R t_sched: t_run = {stepping_per_run * 1e3:.0f} ms, "
+              f"t_over = {overhead_per_run * 1e3:.0f} ms per run (pool start spread over {runs} runs, JSON, "
+              f"reset, metrics, table), t_sched ~ {sched_per_run * 1e3:.1f} ms per run (Dask's extra cost per "
+              "task on 2 workers); for R runs on N cluster workers T(N) ~ R (t_run + t_over) / N until R t_sched "
+              "(the scheduler is one process) dominates, i.e. up to N ~ (t_run + t_over) / t_sched workers = "
+              f"{(stepping_per_run + overhead_per_run) / sched_per_run if sched_per_run > 0 else float('inf'):.0f}")
+        return 0 if identical else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -212,8 +212,8 @@ def test_parameter_and_record_checks(integrator):
         simulate(system, Experiment(0.0, 0.1, 0.01), record=["integ.y", "nodot"])
     text = "\n".join(info.value.problems)
     assert "parameter 'x1': no such variable" in text
-    assert "parameter 'x': causality is 'output'" in text
-    assert "start value 'steps': cannot be set" in text and "initial 'calculated'" in text
+    assert "parameter 'x': causality is output, expected parameter" in text
+    assert "start value 'steps': cannot be set" in text and "initial calculated" in text
     assert "recorded 'integ.y'" in text and "'nodot'" in text
 
 

@@ -725,3 +725,98 @@ def test_the_shipped_list_is_complete():
     assert all(path.is_file() for path in SHIPPED)
     if tracked.returncode == 0 and tracked.stdout.strip():
         assert sorted(Path(line).stem for line in tracked.stdout.split()) == sorted(SHIPPED_NAMES)
+
+
+# --- one validator: the scenario resolver and the master decide alike what may be set ---------------
+
+_SETTABLE_CASES = [  # (variable XML attributes, value, settable before initialization by FMI 2.0 section 4.2.4)
+    ('name="x" valueReference="1" causality="local" variability="continuous" initial="exact"', 0.5, True),
+    ('name="y" valueReference="2" causality="output" variability="continuous" initial="exact"', 0.5, True),
+    ('name="g" valueReference="3" causality="calculatedParameter" variability="fixed" initial="approx"', 2.0, True),
+    ('name="kp" valueReference="4" causality="calculatedParameter" variability="fixed" initial="calculated"', 1.0,
+     False),
+    ('name="z" valueReference="5" causality="output" variability="continuous"', 1.0, False),  # initial calculated
+    ('name="c" valueReference="6" causality="local" variability="constant"', 1.0, False),
+]
+
+
+def _initial_fmu(path: Path) -> Path:
+    """A modelDescription whose variables exercise ``initial``, ``max`` and a constant (no binary)."""
+    xml_vars = ""
+    for attrs, _, _ in _SETTABLE_CASES:  # FMI 2.0: a start value with initial exact/approx and on constants only
+        start = ' start="0.0"' if any(w in attrs for w in ('"exact"', '"approx"', '"constant"')) else ""
+        xml_vars += f'    <ScalarVariable {attrs}><Real{start}/></ScalarVariable>\n'
+    xml_vars += ('    <ScalarVariable name="p" valueReference="7" causality="parameter" variability="fixed" '
+                 'initial="exact"><Real start="0.5" min="0" max="1"/></ScalarVariable>\n')
+    xml = f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Init" guid="{{00000000-0000-0000-0000-000000000002}}"
+    variableNamingConvention="structured" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="Init" canHandleVariableCommunicationStepSize="true"/>
+  <ModelVariables>
+{xml_vars}  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+      <Unknown index="2"/>
+      <Unknown index="5"/>
+    </Outputs>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("modelDescription.xml", xml)
+    return path
+
+
+def _master_problems(fmu: Path, parameters: dict, start_values: dict) -> list[str]:
+    """The master's own check of one component (its FmuDescription from the same modelDescription)."""
+    from fmpy import read_model_description
+
+    from robopid.cosim import Component, System
+    from robopid.cosim.fmu import FmuDescription, variables_of
+    from robopid.cosim.master import _check_system
+
+    desc = FmuDescription(fmu, "Init", "guid", "Init", None, variables_of(read_model_description(str(fmu))), {},
+                          fmu.parent)
+    return _check_system(System([Component("m", fmu, parameters, start_values)]), {"m": desc}, [])
+
+
+@pytest.mark.parametrize("attrs, value, settable", _SETTABLE_CASES, ids=[c[0].split('"')[1] for c in _SETTABLE_CASES])
+def test_scenario_and_master_agree_on_start_values(tmp_path, attrs, value, settable):
+    """FMI 2.0 lets a variable with initial exact/approx (any causality but independent) take a
+    start value before initialization; the scenario used to refuse what the master accepted
+    (a local or output with initial exact)."""
+    fmu = _initial_fmu(tmp_path / "fmus" / "Init.fmu")
+    name = attrs.split('"')[1]
+    path = tmp_path / "s.toml"
+    path.write_text(f'[components.m]\nfmu = "fmus/Init.fmu"\n[components.m.start]\n{name} = {value}\n'
+                    '[experiment]\nstop = 1.0\nstep = 0.1\n')
+    master = _master_problems(fmu, {}, {name: value})
+    if settable:
+        resolved = resolve_scenario(load_scenario(path))
+        assert resolved.parameters["nominal"]["m"][name] == value
+        assert master == []
+    else:
+        with pytest.raises(ScenarioError) as info:
+            load_scenario(path)
+        assert f"{name} cannot be set" in problems_of(info)[f"components.m.start.{name}"]
+        assert len(master) == 1 and f"start value '{name}': cannot be set" in master[0]
+
+
+@pytest.mark.parametrize("value, expected", [
+    (1.5, "1.5 is above the declared max = 1"), (-0.1, "-0.1 is below the declared min = 0"),
+    ("fast", "is Real, got string 'fast'"), (True, "is Real, got boolean True"),
+])
+def test_scenario_and_master_refuse_the_same_parameter_values(tmp_path, value, expected):
+    """Type and declared range [min, max] of a parameter, checked by the one validator for both."""
+    fmu = _initial_fmu(tmp_path / "fmus" / "Init.fmu")
+    toml_value = {True: "true"}.get(value, f'"{value}"' if isinstance(value, str) else value)
+    path = tmp_path / "s.toml"
+    path.write_text(f'[components.m]\nfmu = "fmus/Init.fmu"\n[components.m.parameters]\np = {toml_value}\n'
+                    '[experiment]\nstop = 1.0\nstep = 0.1\n')
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert problems_of(info) == {"components.m.parameters.p": f"p {expected}"}
+    master = _master_problems(fmu, {"p": value}, {})
+    assert master == [f"component 'm' parameter 'p': {expected}"]
+    assert _master_problems(fmu, {"p": 1.0}, {}) == [] and _master_problems(fmu, {"p": 0}, {}) == []

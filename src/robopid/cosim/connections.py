@@ -11,10 +11,8 @@ import difflib
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
+from robopid.cosim.checks import SUPPORTED_TYPES, connection_problems
 from robopid.cosim.fmu import FmuDescription
-
-SUPPORTED_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
-"""Variable types the master transfers over connections and stimuli (gain/offset: Real only)."""
 
 
 def split_name(qualified: str) -> tuple[str, str]:
@@ -126,28 +124,8 @@ def check_connections(
         if not isinstance(conn.offset, (int, float)):
             problems.append(f"{label}: offset must be a number, got {conn.offset!r}")
         if source is not None and destination is not None:
-            if source.type != destination.type:
-                problems.append(
-                    f"{label}: type mismatch: {conn.source} is {source.type}, {conn.destination} is {destination.type}"
-                )
-            elif source.type not in SUPPORTED_TYPES:
-                problems.append(
-                    f"{label}: type {source.type} is not supported on connections (only {', '.join(SUPPORTED_TYPES)})"
-                )
-            elif source.type != "Real" and (conn.gain is not None or conn.offset != 0):
-                problems.append(
-                    f"{label}: gain/offset given on a {source.type} connection (linear transformations are for Real only)"
-                )
-            if (
-                conn.gain is None
-                and source.unit is not None
-                and destination.unit is not None
-                and source.unit != destination.unit
-            ):
-                problems.append(
-                    f"{label}: unit mismatch: {conn.source} is in '{source.unit}', "
-                    f"{conn.destination} in '{destination.unit}' (give a gain to convert)"
-                )
+            problems += [f"{label}: {p}" for p in connection_problems(conn.source, source, conn.destination,
+                                                                       destination, conn.gain, conn.offset)]
         previous = driven.get(conn.destination)
         if previous is not None:
             problems.append(f"{label}: input {conn.destination} is already driven by connection {previous}")

@@ -57,13 +57,15 @@ class Variable:
     description: str | None
     start: str | None
     initial: str | None = None  # "exact", "approx", "calculated" (FMI 2.0 default filled in) or None
+    min: float | None = None  # declared ``min`` (or the declaredType's), Real/Integer only
+    max: float | None = None  # declared ``max`` (or the declaredType's), Real/Integer only
 
     @property
     def settable_before_initialization(self) -> bool:
-        """True if a start value may be set after instantiation (input, or initial exact/approx)."""
-        return self.variability != "constant" and (
-            self.causality in ("input", "parameter") or self.initial in ("exact", "approx")
-        )
+        """True if a start value may be set after instantiation (see `robopid.cosim.checks`)."""
+        from robopid.cosim.checks import settable_problem
+
+        return settable_problem(self) is None
 
 
 @dataclass(frozen=True)
@@ -211,26 +213,54 @@ def check_fmu(path: str | os.PathLike, require_binary: bool = True):
     return md
 
 
-def _load_uncached(path: Path) -> FmuDescription:
-    md = check_fmu(path)
-    identifier = md.coSimulation.modelIdentifier
+def _declared(sv, attribute: str):
+    """``sv.<attribute>``, else that of its declaredType, else None."""
+    value = getattr(sv, attribute, None)
+    if value is None and sv.declaredType is not None:
+        value = getattr(sv.declaredType, attribute, None)
+    return value
 
+
+def _bound(sv, attribute: str) -> float | None:
+    value = _declared(sv, attribute) if sv.type in ("Real", "Integer") else None
+    try:
+        return None if value is None else float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def variables_of(model_description) -> dict[str, Variable]:
+    """{name: Variable} of an fmpy ``ModelDescription``, in declaration order.
+
+    The one table of an FMU's variables for the master and for callers that only read the
+    modelDescription (`check_fmu`: scenario validation); FMI 2.0 defaults of ``causality``,
+    ``variability`` and ``initial`` filled in.
+    """
     variables: dict[str, Variable] = {}
-    for sv in md.modelVariables:
-        unit = sv.unit
-        if unit is None and sv.declaredType is not None:
-            unit = sv.declaredType.unit
+    for sv in model_description.modelVariables:
+        causality = sv.causality or "local"
+        variability = sv.variability or "continuous"
         variables[sv.name] = Variable(
             name=sv.name,
             value_reference=int(sv.valueReference),
             type=sv.type,
-            causality=sv.causality or "local",
-            variability=sv.variability or "continuous",
-            unit=unit or None,
+            causality=causality,
+            variability=variability,
+            unit=_declared(sv, "unit") or None,
             description=sv.description,
             start=sv.start,
-            initial=sv.initial or _default_initial(sv.causality or "local", sv.variability or "continuous"),
+            initial=sv.initial or _default_initial(causality, variability),
+            min=_bound(sv, "min"),
+            max=_bound(sv, "max"),
         )
+    return variables
+
+
+def _load_uncached(path: Path) -> FmuDescription:
+    md = check_fmu(path)
+    identifier = md.coSimulation.modelIdentifier
+
+    variables = variables_of(md)
     inputs = tuple(v.name for v in variables.values() if v.causality == "input")
     dependencies: dict[str, tuple[str, ...]] = {}
     for unknown in md.outputs:
@@ -458,4 +488,4 @@ class FmuInstance:
 
 
 
-__all__ = ["Variable", "FmuDescription", "FmuInstance", "load_fmu", "check_fmu", "FmiCallFailed", "LOG_BUFFER_SIZE"]
+__all__ = ["Variable", "FmuDescription", "FmuInstance", "load_fmu", "check_fmu", "variables_of", "FmiCallFailed", "LOG_BUFFER_SIZE"]

@@ -23,6 +23,7 @@ from robopid.cosim.algorithm import (
     FixedStepAlgorithm,
     feedthrough_order,
 )
+from robopid.cosim.checks import value_problems
 from robopid.cosim.connections import (
     SUPPORTED_TYPES,
     Connection,
@@ -224,16 +225,9 @@ def _check_system(system: System, descriptions: Mapping[str, FmuDescription], re
                 var = desc.variables.get(var_name)
                 if var is None:
                     problems.append(f"component '{comp.name}' {kind} '{var_name}': no such variable in {desc.path.name}")
-                elif kind == "parameter" and var.causality != "parameter":
-                    problems.append(
-                        f"component '{comp.name}' parameter '{var_name}': causality is '{var.causality}', expected 'parameter'"
-                    )
-                elif not var.settable_before_initialization:
-                    problems.append(
-                        f"component '{comp.name}' {kind} '{var_name}': cannot be set (causality "
-                        f"'{var.causality}', variability '{var.variability}', initial '{var.initial}'; "
-                        "expected an input, a parameter or initial 'exact'/'approx')"
-                    )
+                    continue
+                for problem in value_problems(var, values[var_name], parameter_only=kind == "parameter"):
+                    problems.append(f"component '{comp.name}' {kind} '{var_name}': {problem}")
     problems += check_connections(system.connections, descriptions)
     def lookup(name, label, split_label):
         """The variable ``name`` names, or None after adding the problem to ``problems``."""

@@ -134,7 +134,7 @@ def signal_units(resolved: ResolvedScenario, signal: str) -> dict:
     units = {}
     for name, info in variables.items():
         if name.startswith(base + "[") and name.endswith("]") and name[len(base) + 1:-1].isdigit():
-            units[int(name[len(base) + 1:-1])] = info.unit
+            units[int(name[len(base) + 1:-1])] = info.unit or ""
     return units
 
 

@@ -30,7 +30,7 @@ from .model import (
 )
 from .parse import KEYS, load_scenario, parse_scenario
 from .problems import Problem, ScenarioError
-from .resolve import ResolvedScenario, VariableInfo, resolve_scenario, variant_fmu
+from .resolve import ResolvedScenario, resolve_scenario, variant_fmu
 
 __all__ = [
     "ScenarioError",
@@ -46,7 +46,6 @@ __all__ = [
     "MetricsSpec",
     "FiguresSpec",
     "ResolvedScenario",
-    "VariableInfo",
     "Value",
     "load_scenario",
     "parse_scenario",

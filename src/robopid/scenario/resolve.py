@@ -7,34 +7,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from robopid.cosim.checks import connection_problems, value_problems
+from robopid.cosim.fmu import Variable
+
 from .model import ComponentSpec, ConnectionSpec, Scenario, StimulusSpec, Value, _frozen
 from .problems import (
     _INDEXED,
     ScenarioError,
     _Checker,
-    _is_int,
-    _is_number,
     _suggest,
-    _type_name,
 )
-
-
-@dataclass(frozen=True)
-class VariableInfo:
-    """What the scenario needs to know of one FMU variable."""
-
-    name: str
-    causality: str
-    variability: str
-    type: str
-    unit: str = ""  # declared unit ("" when none)
-
-
-def _declared_unit(v) -> str:
-    unit = getattr(v, "unit", None)
-    if not unit and getattr(v, "declaredType", None) is not None:
-        unit = getattr(v.declaredType, "unit", None)
-    return unit or ""
 
 
 @dataclass(frozen=True)
@@ -48,30 +30,26 @@ class ResolvedScenario:
     """
 
     scenario: Scenario
-    variables: Mapping[str, Mapping[str, VariableInfo]]
+    variables: Mapping[str, Mapping[str, Variable]]
     parameters: Mapping[str, Mapping[str, Mapping[str, Value]]]
     connections: tuple[ConnectionSpec, ...]
     stimuli: tuple[StimulusSpec, ...]
     record: tuple[str, ...]
 
 
-def _read_description(comp: ComponentSpec, ck: _Checker, require_binary: bool = False) -> dict[str, VariableInfo]:
+def _read_description(comp: ComponentSpec, ck: _Checker, require_binary: bool = False) -> dict[str, Variable]:
     from robopid.cosim.errors import FmuFileError
-    from robopid.cosim.fmu import check_fmu
+    from robopid.cosim.fmu import check_fmu, variables_of
 
     try:  # the master's own checks (FMI 2.0, Co-Simulation, binary for this platform), before any run
         md = check_fmu(comp.fmu, require_binary=require_binary)
     except FmuFileError as exc:
         ck.add(f"components.{comp.name}.fmu", str(exc))
         return {}
-    return {
-        v.name: VariableInfo(v.name, v.causality or "local", v.variability or "continuous", v.type,
-                             _declared_unit(v))
-        for v in md.modelVariables
-    }
+    return variables_of(md)
 
 
-def _indices(base: str, variables: Mapping[str, VariableInfo]) -> list[str]:
+def _indices(base: str, variables: Mapping[str, Variable]) -> list[str]:
     """``base[1..n]`` names present in ``variables`` in index order."""
     found = []
     for name in variables:
@@ -81,14 +59,14 @@ def _indices(base: str, variables: Mapping[str, VariableInfo]) -> list[str]:
     return [n for _, n in sorted(found)]
 
 
-def _expand_name(var: str, variables: Mapping[str, VariableInfo]) -> list[str] | None:
+def _expand_name(var: str, variables: Mapping[str, Variable]) -> list[str] | None:
     """``var`` itself, or ``var[1..n]`` when only the indexed form exists; None if unknown."""
     if var in variables:
         return [var]
     return _indices(var, variables) or None
 
 
-def _unknown(comp: str, var: str, variables: Mapping[str, VariableInfo], fmu: Path, allowed=None) -> str:
+def _unknown(comp: str, var: str, variables: Mapping[str, Variable], fmu: Path, allowed=None) -> str:
     pool = [n for n, v in variables.items() if allowed is None or v.causality in allowed]
     bases = {(_INDEXED.match(n).group("base") if _INDEXED.match(n) else n) for n in pool}
     m = _INDEXED.match(var)
@@ -102,18 +80,10 @@ def _unknown(comp: str, var: str, variables: Mapping[str, VariableInfo], fmu: Pa
 _SETTABLE = ("parameter", "input")
 
 
-def _check_value(name: str, value, info: VariableInfo, path: str, ck: _Checker) -> None:
-    ok = {
-        "Real": _is_number(value),
-        "Integer": _is_int(value),
-        "Enumeration": _is_int(value),
-        "Boolean": isinstance(value, bool),
-        "String": isinstance(value, str),
-    }.get(info.type, True)
-    if not ok:
-        ck.add(path, f"{name} is {info.type}, got {_type_name(value)} {value!r}")
-    if info.causality not in _SETTABLE or info.variability == "constant":
-        ck.add(path, f"{name} cannot be set: causality {info.causality}, variability {info.variability}")
+def _check_value(name: str, value, info: Variable, path: str, ck: _Checker) -> None:
+    """The master's own check (`robopid.cosim.checks.value_problems`), its problems under ``path``."""
+    for problem in value_problems(info, value):
+        ck.add(path, f"{name} {problem}")
 
 
 def _resolve_values(comp: ComponentSpec, values: Mapping[str, Value], prefix: str, variables, ck: _Checker,
@@ -139,7 +109,7 @@ def _resolve_values(comp: ComponentSpec, values: Mapping[str, Value], prefix: st
     return out
 
 
-def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, VariableInfo]], ck: _Checker
+def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variable]], ck: _Checker
              ) -> ResolvedScenario:
     comps = scenario.components
     known = {n: d for n, d in descriptions.items()}
@@ -199,13 +169,9 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
                 continue
             s_info = known[s.split(".", 1)[0]].get(s.split(".", 1)[1])
             d_info = known[d.split(".", 1)[0]].get(d.split(".", 1)[1])
-            if s_info is not None and d_info is not None:
-                if s_info.type != d_info.type:
-                    ck.add(f"connections[{k}]", f"type mismatch: {s} is {s_info.type}, {d} is {d_info.type}")
-                elif c.gain is None and s_info.unit and d_info.unit and s_info.unit != d_info.unit:
-                    ck.add(f"connections[{k}]", f"unit mismatch: {s} is in {s_info.unit}, {d} in {d_info.unit}; "
-                           "give a gain (and offset) that converts, e.g. gain = 1.0 if the units are "
-                           "really the same")
+            if s_info is not None and d_info is not None:  # the master's own check
+                for problem in connection_problems(s, s_info, d, d_info, c.gain, c.offset):
+                    ck.add(f"connections[{k}]", problem)
             targets[d] = s
             connections.append(ConnectionSpec(s, d, c.gain, c.offset))
     stim_targets = set()

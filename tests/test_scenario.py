@@ -156,7 +156,7 @@ def test_paper_fig5_content():
     assert s.components["controller"].parameters["lambda"] == 0.5
     assert s.components["plant"].parameters["q0[2]"] == pytest.approx(math.pi / 4, abs=1e-16)
     assert dict(s.variants[3].overrides) == {f"plant.mass_factor[{i}]": 1.3 for i in (1, 2, 3)}
-    assert s.experiment.stop == 20.0 and s.experiment.step == 0.001
+    assert s.experiment.stop_s == 20.0 and s.experiment.step_size_s == 0.001
     dist = [x for x in s.stimuli if x.target == "plant.tau_dist[1]"]
     assert len(dist) == 1 and dist[0].kind == "step" and dict(dist[0].fields)["time"] == 10.0
     assert dict(dist[0].fields)["after"] == 1.0

@@ -13,7 +13,7 @@ def tuning_lines(resolved: ResolvedScenario) -> list[str]:
     lambdas: dict[float, list[str]] = {}
     for label, (_, lam) in _controller_lambdas(resolved).items():
         lambdas.setdefault(lam, []).append(label)
-    return tuning_table(lambdas, resolved.scenario.experiment.step)
+    return tuning_table(lambdas, resolved.scenario.experiment.step_size_s)
 
 
 def tuning_table(lambdas: dict, h: float) -> list[str]:
@@ -71,7 +71,7 @@ def sampled_loop_instability(resolved: ResolvedScenario) -> dict:
     unstable = {}
     for label, (component, lam) in _controller_lambdas(resolved).items():
         multiple = scenario.components[component].step_multiple if component in scenario.components else 1
-        why = sampled_loop_unstable(lam, scenario.experiment.step * multiple)
+        why = sampled_loop_unstable(lam, scenario.experiment.step_size_s * multiple)
         if why:
             unstable[label] = why
     return unstable
@@ -114,7 +114,7 @@ def preflight(resolved: ResolvedScenario) -> list[str]:
     """Warnings before a run: a sampled loop the analysis says is unstable, a λ longer than the
     whole experiment (the response cannot settle within it)."""
     scenario = resolved.scenario
-    length = scenario.experiment.stop - scenario.experiment.start
+    length = scenario.experiment.stop_s - scenario.experiment.start_s
     warnings = [f"variant {label!r}: {why}; expect a diverging response"
                 for label, why in sampled_loop_instability(resolved).items()]
     for label, (_, lam) in _controller_lambdas(resolved).items():

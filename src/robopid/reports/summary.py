@@ -45,7 +45,7 @@ def summary_markdown(resolved: ResolvedScenario, rows, failures, completed, figu
     if sc.info.description:
         lines += [sc.info.description, ""]
     lines += [f"Scenario file: `{sc.path}`", "",
-              f"Experiment: t = {ex.start:g} … {ex.stop:g} s, step h = {ex.step:g} s, {ex.algorithm}, "
+              f"Experiment: t = {ex.start_s:g} … {ex.stop_s:g} s, step h = {ex.step_size_s:g} s, {ex.scheme.value}, "
               f"recorded every {sc.record.every} step(s).", ""]
     lines += ["## Components", ""]
     for name, comp in sc.components.items():

@@ -68,7 +68,7 @@ def variant_job(resolved: ResolvedScenario, label: str) -> dict:
                         for c in resolved.connections],
         "stimuli": [{"target": s.target, "kind": s.kind, "key": s.key, "fields": dict(s.fields)}
                     for s in resolved.stimuli],
-        "experiment": {"start": ex.start, "stop": ex.stop, "step": ex.step, "algorithm": ex.algorithm},
+        "experiment": {"start": ex.start_s, "stop": ex.stop_s, "step": ex.step_size_s, "algorithm": ex.scheme.value},
         "record": list(resolved.record),
         "record_every": sc.record.every,
     })
@@ -86,8 +86,7 @@ def system_from_job(job: Mapping):
     stimuli = [(s["target"], _signal(StimulusSpec(s["target"], s["kind"], _frozen(s["fields"]), s.get("key", ""))))
                for s in job["stimuli"]]
     ex = job["experiment"]
-    scheme = CouplingScheme.JACOBI if ex["algorithm"] == "jacobi" else CouplingScheme.GAUSS_SEIDEL
-    experiment = Experiment(float(ex["start"]), float(ex["stop"]), float(ex["step"]), scheme)
+    experiment = Experiment(float(ex["start"]), float(ex["stop"]), float(ex["step"]), CouplingScheme(ex["algorithm"]))
     return System(components, connections, stimuli), experiment
 
 

@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from robopid.cosim.master import Experiment
+
 Value = float | int | bool | str
 
 
@@ -86,16 +88,6 @@ class StimulusSpec:
 
 
 @dataclass(frozen=True)
-class ExperimentSpec:
-    """``[experiment]``: times in s; ``algorithm`` "gauss-seidel" or "jacobi"."""
-
-    stop: float
-    step: float
-    start: float = 0.0
-    algorithm: str = "gauss-seidel"
-
-
-@dataclass(frozen=True)
 class RecordSpec:
     """``[record]``: ``variables`` = ``"all outputs"`` or ``component.variable`` names; every k-th step."""
 
@@ -147,7 +139,7 @@ class Scenario:
     components: Mapping[str, ComponentSpec]
     connections: tuple[ConnectionSpec, ...]
     stimuli: tuple[StimulusSpec, ...]
-    experiment: ExperimentSpec
+    experiment: Experiment  # the master's own: times in s, CouplingScheme
     record: RecordSpec
     variants: tuple[VariantSpec, ...]
     metrics: MetricsSpec

@@ -15,13 +15,15 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from robopid.cosim.algorithm import CouplingScheme
+from robopid.cosim.master import Experiment
+
 from .model import (
     _CHOICES,
     _EXPANDABLE,
     STIMULUS_FIELDS,
     ComponentSpec,
     ConnectionSpec,
-    ExperimentSpec,
     FiguresSpec,
     MetricsSpec,
     RecordSpec,
@@ -237,23 +239,27 @@ def _parse_stimuli(doc, ck: _Checker, comps) -> list[StimulusSpec]:
     return out
 
 
-def _parse_experiment(doc, ck: _Checker) -> ExperimentSpec:
+def _parse_experiment(doc, ck: _Checker) -> Experiment:
+    """``[experiment]`` → the master's `Experiment`; ``algorithm`` parsed into a `CouplingScheme` here, once."""
     t = ck.get(doc, "experiment", "", "table", required=True, default={}) or {}
     p = "experiment"
     ck.unknown_keys(t, KEYS["experiment"], p)
     start = ck.get(t, "start", p, "number", default=0.0)
     stop = ck.get(t, "stop", p, "number", required="experiment" in doc)
     step = ck.get(t, "step", p, "number", required="experiment" in doc)
-    algorithm = ck.get(t, "algorithm", p, "string", default="gauss-seidel")
-    if algorithm not in ("gauss-seidel", "jacobi"):
-        ck.add(f"{p}.algorithm", f"expected 'gauss-seidel' or 'jacobi', got {algorithm!r}"
-               f"{_suggest(str(algorithm), ('gauss-seidel', 'jacobi'))}")
-        algorithm = "gauss-seidel"
+    algorithm = ck.get(t, "algorithm", p, "string", default=CouplingScheme.GAUSS_SEIDEL.value)
+    choices = tuple(s.value for s in CouplingScheme)
+    try:
+        scheme = CouplingScheme(algorithm)
+    except ValueError:
+        ck.add(f"{p}.algorithm", f"expected {' or '.join(repr(c) for c in choices)}, got {algorithm!r}"
+               f"{_suggest(str(algorithm), choices)}")
+        scheme = CouplingScheme.GAUSS_SEIDEL
     for key, value in (("start", start), ("stop", stop), ("step", step)):
         if value is not None and not math.isfinite(value):
             ck.add(f"{p}.{key}", f"must be a finite number of seconds, got {value!r}")
     if not all(v is None or math.isfinite(v) for v in (start, stop, step)):
-        return ExperimentSpec(stop=1.0, step=1.0, start=0.0, algorithm=algorithm)
+        return Experiment(start_s=0.0, stop_s=1.0, step_size_s=1.0, scheme=scheme)
     if step is not None and step <= 0:
         ck.add(f"{p}.step", f"must be > 0, got {step!r}")
     if stop is not None and start is not None and stop <= start:
@@ -262,18 +268,18 @@ def _parse_experiment(doc, ck: _Checker) -> ExperimentSpec:
         k = (stop - start) / step
         if abs(k - round(k)) > 1e-9 * max(1.0, k):
             ck.add(f"{p}.step", f"step {step!r} s does not divide the interval [{start!r}, {stop!r}] s")
-    return ExperimentSpec(stop=stop or 1.0, step=step or 1.0, start=start or 0.0, algorithm=algorithm)
+    return Experiment(start_s=start or 0.0, stop_s=stop or 1.0, step_size_s=step or 1.0, scheme=scheme)
 
 
-def _check_memory(experiment: ExperimentSpec, record: RecordSpec, stimuli, comps, ck: _Checker) -> None:
+def _check_memory(experiment: Experiment, record: RecordSpec, stimuli, comps, ck: _Checker) -> None:
     """Refuse, before anything runs, a run that would allocate more than the memory limit up
     front (robopid.cosim.master.check_run_memory), naming the keys to change."""
     from robopid.cosim.errors import ExperimentError
     from robopid.cosim.master import check_run_memory
 
-    if ck.problems or experiment.step <= 0:
+    if ck.problems or experiment.step_size_s <= 0:
         return
-    n_steps = int(round((experiment.stop - experiment.start) / experiment.step))
+    n_steps = int(round((experiment.stop_s - experiment.start_s) / experiment.step_size_s))
     # "all outputs": at least one per component is known without the FMUs; 64 is a fair guess
     n_recorded = len(record.variables) if isinstance(record.variables, tuple) else max(64, 8 * len(comps))
     try:
@@ -532,9 +538,9 @@ def parse_scenario(text: str, path="<string>", check_fmus: bool = True) -> Scena
     if experiment_ok:
         _check_memory(experiment, record, stimuli, comps, ck)
     if (experiment_ok and metrics.disturbance_time is not None
-            and not experiment.start < metrics.disturbance_time < experiment.stop):
+            and not experiment.start_s < metrics.disturbance_time < experiment.stop_s):
         ck.add("metrics.disturbance_time",
-               f"{metrics.disturbance_time!r} s outside the experiment ({experiment.start!r}, {experiment.stop!r}) s")
+               f"{metrics.disturbance_time!r} s outside the experiment ({experiment.start_s!r}, {experiment.stop_s!r}) s")
     scenario = Scenario(
         path=path,
         info=info,

@@ -11,6 +11,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from robopid.cosim.algorithm import CouplingScheme
+
 from .common import (
     _ANNOTATION_TYPE,
     _NS,
@@ -260,7 +262,7 @@ def _ssd_xml(name, system, descriptions, connections, bindings, experiment, reco
         exps, factor = base
         attrs = "".join(f' {k}="{v}"' for k, v in exps.items()) + (f' factor="{factor!r}"' if factor != 1.0 else "")
         unit_lines.append(f"    <ssc:Unit name={quoteattr(unit)}><ssc:BaseUnit{attrs}/></ssc:Unit>\n")
-    scheme = experiment.scheme.value if hasattr(experiment.scheme, "value") else str(experiment.scheme)
+    scheme = CouplingScheme(experiment.scheme).value
     rec = " ".join(record)
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'

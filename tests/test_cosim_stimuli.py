@@ -109,3 +109,32 @@ def test_noise_rejects_bad_settings():
         GaussianNoise(std=-1.0)
     with pytest.raises(StimulusError, match="filter 'kalman'"):
         GaussianNoise(std=1.0, filter="kalman")
+
+
+@pytest.mark.parametrize("signal", [
+    Constant(2.5), Step(0.5, before=-1.0, after=3.0), Ramp(2.0, 0.5, 1.0, math.inf), Sine(0.3, 1.5, 0.2, 0.1),
+    Table((0.0, 0.5, 1.0), (1.0, -1.0, 2.0), "previous"),
+    GaussianNoise(0.2, cutoff_hz=5.0, seed=7, filter="butterworth", order=3, mean=0.1),
+    GaussianNoise(0.2, filter=None),
+], ids=lambda s: type(s).__name__)
+def test_plain_data_round_trip_through_json(signal):
+    """to_plain -> JSON text -> signal_from_plain gives an equal signal with the same samples."""
+    import json
+
+    from robopid.cosim.stimuli import signal_from_plain
+
+    plain = json.loads(json.dumps(signal.to_plain()))
+    back = signal_from_plain(plain["kind"], plain["fields"])
+    assert back == signal and type(back) is type(signal)
+    np.testing.assert_array_equal(back.sample(T, H), signal.sample(T, H))
+
+
+def test_signal_from_plain_refuses_unknown_kinds_and_fields():
+    from robopid.cosim.stimuli import signal_from_plain
+
+    with pytest.raises(StimulusError, match="unknown stimulus kind 'sinus'"):
+        signal_from_plain("sinus", {})
+    with pytest.raises(StimulusError, match=r"unknown field\(s\) \['phase_rad'\]"):
+        signal_from_plain("sine", {"amplitude": 1.0, "frequency_hz": 1.0, "phase_rad": 0.0})
+    with pytest.raises(StimulusError, match="step stimulus: .*time_s"):
+        signal_from_plain("step", {"after": 1.0})

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from toy_fmus import declare_no_feedthrough, toy_controller_source
 
+from robopid.cosim.stimuli import KINDS, Step
 from robopid.errors import RobopidError
 from robopid.scenario import ScenarioError, load_scenario, parse_scenario, resolve_scenario
 
@@ -158,8 +159,7 @@ def test_paper_fig5_content():
     assert dict(s.variants[3].overrides) == {f"plant.mass_factor[{i}]": 1.3 for i in (1, 2, 3)}
     assert s.experiment.stop_s == 20.0 and s.experiment.step_size_s == 0.001
     dist = [x for x in s.stimuli if x.target == "plant.tau_dist[1]"]
-    assert len(dist) == 1 and dist[0].kind == "step" and dict(dist[0].fields)["time"] == 10.0
-    assert dict(dist[0].fields)["after"] == 1.0
+    assert len(dist) == 1 and dist[0].signal == Step(time_s=10.0, before=0.0, after=1.0)
     assert s.metrics.disturbance_time == 10.0 and s.metrics.reference == (1.0, 1.0, 1.0)
     s6 = load_scenario(ROOT / "scenarios" / "paper_fig6.toml")
     assert s6.components["controller"].parameters["lambda"] == 0.1
@@ -170,7 +170,7 @@ def test_noise_scenario_channels_are_independent():
     s = load_scenario(ROOT / "scenarios" / "noise.toml")
     noise = [x for x in s.stimuli if x.kind == "noise"]
     assert [x.target for x in noise] == [f"controller.q[{i}]" for i in (1, 2, 3)]
-    assert len({x.fields["seed"] for x in noise}) == 3
+    assert len({x.signal.seed for x in noise}) == 3
     assert {v.overrides["controller.lambda"] for v in s.variants} == {0.5, 0.1}
 
 
@@ -383,7 +383,7 @@ interpolation = "previous"
         (f"plant.q[{i}]", f"controller.q[{i}]", -1.0, 0.5) for i in (1, 2, 3)]
     assert all(c.gain is None for c in r.connections if c not in q)
     noise = [x for x in r.stimuli if x.kind == "noise"]
-    assert [x.fields["seed"] for x in noise] == [7, 8, 9]
+    assert [x.signal.seed for x in noise] == [7, 8, 9]
     tables = [x for x in r.stimuli if x.kind == "table"]
     assert [x.target for x in tables] == [f"plant.tau_dist[{i}]" for i in (1, 2, 3)]
     assert r.parameters["nominal"]["plant"]["q0[2]"] == pytest.approx(math.pi / 4)
@@ -671,6 +671,15 @@ def test_docs_describe_every_key():
         for f in (*required, *optional):
             assert f"`{f}`" in row, f"stimulus field {kind}.{f} undocumented"
 
+
+
+def test_scenario_stimulus_fields_are_the_master_signals_fields():
+    """A [[stimuli]] table is a cosim signal's plain form: same kinds, same field names."""
+    from robopid.scenario import STIMULUS_FIELDS
+
+    assert set(STIMULUS_FIELDS) == set(KINDS)
+    for kind, (required, optional) in STIMULUS_FIELDS.items():
+        assert {*required, *optional} == set(KINDS[kind].plain_fields), kind
 
 def test_missing_fmu_hint_gives_the_command_that_builds_it(tmp_path):
     """Issue #12: the hint names the build command of that FMU: the built-ins' plain command, a

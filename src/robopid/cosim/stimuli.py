@@ -6,6 +6,11 @@ values to the input they are bound to (see :class:`robopid.cosim.master.System`)
 without a connection the signal *is* the input, on a connected input it is added to the
 connection's value (e.g. measurement noise on ``q``).  Between communication points the input is
 held (zero-order hold), as every other input.
+
+Every signal of this module also has a plain-data form, ``{"kind": ..., "fields": {...}}`` with the
+field names of a scenario file's ``[[stimuli]]`` table (docs/scenario-format.md): `Signal.to_plain`
+and :func:`signal_from_plain`, the pair a variant's JSON job goes through
+(:mod:`robopid.runs.jobs`).
 """
 
 from __future__ import annotations
@@ -13,8 +18,10 @@ from __future__ import annotations
 import csv
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -26,16 +33,37 @@ class StimulusError(CosimConfigError):
 
 
 class Signal:
-    """Base class: a scalar function of time sampled on the communication grid."""
+    """Base class: a scalar function of time sampled on the communication grid.
+
+    ``kind`` and ``plain_fields`` (plain field name -> attribute) give the plain-data form of the
+    signals of this module; a subclass without them has none.
+    """
+
+    kind: ClassVar[str] = ""
+    plain_fields: ClassVar[Mapping[str, str]] = {}
 
     def sample(self, times: np.ndarray, step_size_s: float) -> np.ndarray:  # pragma: no cover
         """Values at ``times`` (s), shape ``(len(times),)``."""
         raise NotImplementedError
 
+    def to_plain(self) -> dict:
+        """``{"kind": str, "fields": {name: number, str, None or list of numbers}}``, JSON data;
+        :func:`signal_from_plain` gives back an equal signal. Times in s, frequencies in Hz."""
+        if not self.kind:
+            raise StimulusError(f"{type(self).__name__} has no plain-data form (not a signal of robopid.cosim.stimuli)")
+        fields_ = {}
+        for name, attribute in self.plain_fields.items():
+            value = getattr(self, attribute)
+            fields_[name] = [float(v) for v in value] if isinstance(value, tuple) else value
+        return {"kind": self.kind, "fields": fields_}
+
 
 @dataclass(frozen=True)
 class Constant(Signal):
     """``value`` at all times."""
+
+    kind: ClassVar[str] = "constant"
+    plain_fields: ClassVar[Mapping[str, str]] = {"value": "value"}
 
     value: float
 
@@ -46,6 +74,9 @@ class Constant(Signal):
 @dataclass(frozen=True)
 class Step(Signal):
     """``before`` for t < ``time_s``, ``after`` for t ≥ ``time_s``."""
+
+    kind: ClassVar[str] = "step"
+    plain_fields: ClassVar[Mapping[str, str]] = {"time": "time_s", "after": "after", "before": "before"}
 
     time_s: float
     before: float = 0.0
@@ -58,6 +89,9 @@ class Step(Signal):
 @dataclass(frozen=True)
 class Ramp(Signal):
     """``offset`` until ``start_s``, then ``offset + slope*(t - start_s)``, held after ``stop_s``."""
+
+    kind: ClassVar[str] = "ramp"
+    plain_fields: ClassVar[Mapping[str, str]] = {"slope": "slope", "start_time": "start_s", "stop_time": "stop_s", "offset": "offset"}
 
     slope: float
     start_s: float = 0.0
@@ -72,6 +106,9 @@ class Ramp(Signal):
 @dataclass(frozen=True)
 class Sine(Signal):
     """``offset + amplitude * sin(2π frequency_hz t + phase_rad)``."""
+
+    kind: ClassVar[str] = "sine"
+    plain_fields: ClassVar[Mapping[str, str]] = {"amplitude": "amplitude", "frequency_hz": "frequency_hz", "phase": "phase_rad", "offset": "offset"}
 
     amplitude: float
     frequency_hz: float
@@ -89,6 +126,9 @@ class Table(Signal):
 
     Before the first / after the last time the first / last value is held.
     """
+
+    kind: ClassVar[str] = "table"
+    plain_fields: ClassVar[Mapping[str, str]] = {"times": "times_s", "values": "values", "interpolation": "interpolation"}
 
     times_s: tuple[float, ...]
     values: tuple[float, ...]
@@ -168,6 +208,10 @@ class GaussianNoise(Signal):
     when cutoff_hz·h ≪ 1).  The same seed, grid and settings give the same sequence.
     """
 
+    kind: ClassVar[str] = "noise"
+    plain_fields: ClassVar[Mapping[str, str]] = {"std": "std", "cutoff_hz": "cutoff_hz", "seed": "seed", "mean": "mean", "filter": "filter",
+                    "order": "order"}
+
     std: float
     cutoff_hz: float | None = None
     seed: int = 0
@@ -208,7 +252,50 @@ class GaussianNoise(Signal):
         return filtered
 
 
+#: kind -> signal class, for :func:`signal_from_plain`
+KINDS: dict[str, type[Signal]] = {cls.kind: cls for cls in (Constant, Step, Ramp, Sine, Table, GaussianNoise)}
+_INTEGER_FIELDS = ("seed", "order")
+
+
+def signal_from_plain(kind: str, fields: Mapping, source: str | None = None) -> Signal:
+    """The signal of ``Signal.to_plain``'s ``kind`` and ``fields`` (absent fields take the class's
+    defaults); ``source`` names a table in its errors.
+
+    Raises
+    ------
+    StimulusError
+        Unknown kind or field, or values the signal refuses (one line naming them).
+    """
+    cls = KINDS.get(kind)
+    if cls is None:
+        raise StimulusError(f"unknown stimulus kind {kind!r}; expected one of {', '.join(KINDS)}")
+    unknown = sorted(set(fields) - set(cls.plain_fields))
+    if unknown:
+        raise StimulusError(f"{kind} stimulus: unknown field(s) {unknown}; expected {', '.join(cls.plain_fields)}")
+    kwargs = {}
+    for name, attribute in cls.plain_fields.items():
+        if name not in fields:
+            continue
+        value = fields[name]
+        if value is None or isinstance(value, str):
+            kwargs[attribute] = value
+        elif name in _INTEGER_FIELDS:
+            kwargs[attribute] = int(value)
+        elif isinstance(value, (list, tuple)):
+            kwargs[attribute] = tuple(float(v) for v in value)
+        else:
+            kwargs[attribute] = float(value)
+    if cls is Table and source is not None:
+        kwargs["source"] = source
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # a required field missing
+        raise StimulusError(f"{kind} stimulus: {exc}") from None
+
+
 __all__ = [
+    "KINDS",
+    "signal_from_plain",
     "Signal",
     "Constant",
     "Step",

@@ -53,7 +53,8 @@ def summary_markdown(resolved: ResolvedScenario, rows, failures, completed, figu
         lines.append(f"- `{name}`: `{comp.fmu.name}` (step multiple {comp.step_multiple}); {vals}")
     lines += ["", "## Stimuli", ""]
     for s in resolved.stimuli:
-        lines.append(f"- `{s.target}`: {s.kind} " + ", ".join(f"{k} = {v!r}" for k, v in s.fields.items()))
+        plain = s.signal.to_plain()
+        lines.append(f"- `{s.target}`: {plain['kind']} " + ", ".join(f"{k} = {v!r}" for k, v in plain["fields"].items()))
     lines += ["", "## Variants", ""]
     if resumed:
         lines += [f"Resumed (`--resume`): {len(resumed)} variant(s) kept from the previous run, not re-run: "

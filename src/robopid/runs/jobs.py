@@ -6,29 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-from robopid.scenario.model import StimulusSpec, _frozen
 from robopid.scenario.resolve import ResolvedScenario, variant_fmu
-
-
-def _signal(stim: StimulusSpec):
-    from robopid.cosim import stimuli as st
-
-    f = stim.fields
-    if stim.kind == "constant":
-        return st.Constant(float(f["value"]))
-    if stim.kind == "step":
-        return st.Step(time_s=float(f["time"]), before=float(f["before"]), after=float(f["after"]))
-    if stim.kind == "ramp":
-        return st.Ramp(slope=float(f["slope"]), start_s=float(f["start_time"]), offset=float(f["offset"]),
-                       stop_s=float(f["stop_time"]))
-    if stim.kind == "sine":
-        return st.Sine(amplitude=float(f["amplitude"]), frequency_hz=float(f["frequency_hz"]),
-                       phase_rad=float(f["phase"]), offset=float(f["offset"]))
-    if stim.kind == "table":
-        return st.Table(tuple(f["times"]), tuple(f["values"]), f["interpolation"], source=stim.key or stim.target)
-    filt = None if f["filter"] == "none" else f["filter"]
-    return st.GaussianNoise(std=float(f["std"]), cutoff_hz=None if f["cutoff_hz"] is None else float(f["cutoff_hz"]),
-                            seed=int(f["seed"]), filter=filt, order=int(f["order"]), mean=float(f["mean"]))
 
 
 def _plain(value):
@@ -66,7 +44,7 @@ def variant_job(resolved: ResolvedScenario, label: str) -> dict:
         "components": components,
         "connections": [{"source": c.source, "target": c.target, "gain": c.gain, "offset": c.offset}
                         for c in resolved.connections],
-        "stimuli": [{"target": s.target, "kind": s.kind, "key": s.key, "fields": dict(s.fields)}
+        "stimuli": [{"target": s.target, "kind": s.signal.kind, "key": s.key, "fields": s.signal.to_plain()["fields"]}
                     for s in resolved.stimuli],
         "experiment": {"start": ex.start_s, "stop": ex.stop_s, "step": ex.step_size_s, "algorithm": ex.scheme.value},
         "record": list(resolved.record),
@@ -79,11 +57,12 @@ def system_from_job(job: Mapping):
     from robopid.cosim.algorithm import CouplingScheme
     from robopid.cosim.connections import Connection
     from robopid.cosim.master import Component, Experiment, System
+    from robopid.cosim.stimuli import signal_from_plain
 
     components = [Component(c["name"], Path(c["fmu"]), dict(c["parameters"]), dict(c["start"]),
                             int(c["step_multiple"])) for c in job["components"]]
     connections = [Connection.between(c["source"], c["target"], c["gain"], c["offset"]) for c in job["connections"]]
-    stimuli = [(s["target"], _signal(StimulusSpec(s["target"], s["kind"], _frozen(s["fields"]), s.get("key", ""))))
+    stimuli = [(s["target"], signal_from_plain(s["kind"], s["fields"], source=s.get("key") or s["target"]))
                for s in job["stimuli"]]
     ex = job["experiment"]
     experiment = Experiment(float(ex["start"]), float(ex["stop"]), float(ex["step"]), CouplingScheme(ex["algorithm"]))

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from robopid.cosim.master import Experiment
+from robopid.cosim.stimuli import Signal
 
 Value = float | int | bool | str
 
@@ -56,7 +57,8 @@ class ConnectionSpec:
     offset: float = 0.0
 
 
-#: kind -> (required fields, optional fields with defaults); values in SI units
+#: kind -> (required fields, optional fields with defaults) of a scenario file; values in SI units;
+#: the kinds and field names are those of `robopid.cosim.stimuli` (``Signal.to_plain``)
 STIMULUS_FIELDS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
     "constant": (("value",), {}),
     "step": (("time", "after"), {"before": 0.0}),
@@ -79,12 +81,17 @@ _CHOICES = {"interpolation": ("linear", "previous"), "filter": ("first_order", "
 
 @dataclass(frozen=True)
 class StimulusSpec:
-    """``[[stimuli]]``: a signal on an input (``noise``: added to the input's connection)."""
+    """``[[stimuli]]``: the master's own signal (`robopid.cosim.stimuli`) on the input ``target``
+    (``noise``: added to the input's connection), and the entry it came from for messages."""
 
     target: str
-    kind: str
-    fields: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
+    signal: Signal
     key: str = field(default="", compare=False)  # the [[stimuli]] entry it came from, e.g. "stimuli[2]"
+
+    @property
+    def kind(self) -> str:
+        """The ``kind`` of the scenario file ("constant", "step", ..., "noise")."""
+        return self.signal.kind
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ else:  # pragma: no cover
 
 from robopid.cosim.algorithm import CouplingScheme
 from robopid.cosim.master import Experiment
+from robopid.cosim.stimuli import Constant, Step, StimulusError, signal_from_plain
 
 from .model import (
     _CHOICES,
@@ -233,10 +234,18 @@ def _parse_stimuli(doc, ck: _Checker, comps) -> list[StimulusSpec]:
                 fi = {f: (v[i] if isinstance(v, tuple) and f in lists else v) for f, v in fields_.items()}
                 if kind == "noise" and "seed" not in lists:
                     fi["seed"] = int(fields_["seed"]) + i
-                out.append(StimulusSpec(f"{target}[{i + 1}]", kind, _frozen(fi), path))
+                _add_stimulus(out, f"{target}[{i + 1}]", kind, fi, path, ck)
         else:
-            out.append(StimulusSpec(target, kind, _frozen(fields_), path))
+            _add_stimulus(out, target, kind, fields_, path, ck)
     return out
+
+
+def _add_stimulus(out: list, target: str, kind: str, fields_: dict, path: str, ck: _Checker) -> None:
+    """The master's signal of a checked ``[[stimuli]]`` entry onto ``out`` (or its problem under ``path``)."""
+    try:
+        out.append(StimulusSpec(target, signal_from_plain(kind, fields_, source=path), path))
+    except StimulusError as exc:
+        ck.add(path, str(exc))
 
 
 def _parse_experiment(doc, ck: _Checker) -> Experiment:
@@ -396,15 +405,16 @@ def _parse_variants(doc, ck: _Checker, comps, base: Path | None = None) -> list[
 
 
 def _deduce_reference(stimuli: Sequence[StimulusSpec], signal_input: str = "q_ref") -> dict[int, float]:
+    """{joint: set point} from the ``constant`` and ``step`` stimuli on ``signal_input[i]``."""
     ref = {}
     for s in stimuli:
         comp, var = s.target.split(".", 1)
         m = _INDEXED.match(var)
         if m and m.group("base") == signal_input:
-            if s.kind == "constant":
-                ref[int(m.group("index"))] = float(s.fields["value"])
-            elif s.kind == "step":
-                ref[int(m.group("index"))] = float(s.fields["after"])
+            if isinstance(s.signal, Constant):
+                ref[int(m.group("index"))] = float(s.signal.value)
+            elif isinstance(s.signal, Step):
+                ref[int(m.group("index"))] = float(s.signal.after)
     return ref
 
 
@@ -414,8 +424,8 @@ def _deduce_step_time(stimuli: Sequence[StimulusSpec], signal_input: str = "q_re
     for s in stimuli:
         comp, var = s.target.split(".", 1)
         m = _INDEXED.match(var)
-        if m and m.group("base") == signal_input and s.kind == "step":
-            times[int(m.group("index"))] = float(s.fields["time"])
+        if m and m.group("base") == signal_input and isinstance(s.signal, Step):
+            times[int(m.group("index"))] = float(s.signal.time_s)
     return times
 
 

@@ -3,12 +3,14 @@ names expanded, per-variant values computed (:class:`ResolvedScenario`)."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 from robopid.cosim.checks import connection_problems, value_problems
 from robopid.cosim.fmu import Variable
+from robopid.cosim.stimuli import GaussianNoise
 
 from .model import ComponentSpec, ConnectionSpec, Scenario, StimulusSpec, Value, _frozen
 from .problems import (
@@ -181,11 +183,11 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
         if names is None:
             continue
         for i, n in enumerate(names):
-            fields_ = s.fields
-            if s.kind == "noise" and len(names) > 1:  # independent channels for an expanded target
-                fields_ = _frozen({**s.fields, "seed": int(s.fields["seed"]) + i})
-            stimuli.append(StimulusSpec(n, s.kind, fields_, s.key))
-            if s.kind != "noise":
+            signal = s.signal
+            if isinstance(signal, GaussianNoise) and len(names) > 1:  # independent channels for an expanded target
+                signal = dataclasses.replace(signal, seed=signal.seed + i)
+            stimuli.append(StimulusSpec(n, signal, s.key))
+            if not isinstance(signal, GaussianNoise):
                 if n in targets:
                     ck.add(f"{s.key}.target", f"{n} is driven by the connection from {targets[n]}; "
                            "only a noise stimulus can be added to a connection")
@@ -209,7 +211,7 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
                     ck.add("connections", f"input {ref} matches outputs of several components {sources}; "
                            "connect it explicitly and set scenario.connect_by_name = false")
     for s in stimuli:
-        if s.kind == "noise" and s.target not in targets and len(known) == len(comps):
+        if isinstance(s.signal, GaussianNoise) and s.target not in targets and len(known) == len(comps):
             ck.add(f"{s.key}.target", f"noise on {s.target}: the input has no connection to add the noise to")
 
     # recorded variables

@@ -490,7 +490,7 @@ def test_third_party_lag_actuator_between_controller_and_plant(neuroarm3_fmus, t
     path.write_text(LAG_SCENARIO.format(plant=neuroarm3_fmus["plant"], controller=neuroarm3_fmus["controller"],
                                         lag=test_fmu_dir / "ActuatorLag.fmu"))
     resolved = resolve_scenario(load_scenario(path))
-    wired = {(c.source, c.target) for c in resolved.connections}
+    wired = {(c.source, c.destination) for c in resolved.connections}
     for i in range(1, N + 1):
         assert (f"controller.tau[{i}]", f"actuator.tau_in[{i}]") in wired
         assert (f"actuator.tau_out[{i}]", f"plant.tau[{i}]") in wired

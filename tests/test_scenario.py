@@ -139,7 +139,7 @@ def test_shipped_scenario_parses_and_resolves_against_contract_fmus(path, fmus):
     scenario = load_scenario(copy)  # checked against FMUs with the ARCHITECTURE.md variable names
     resolved = resolve_scenario(scenario)
     n = 6 if path.stem == "neuroarm6" else 3
-    conns = {(c.source, c.target) for c in resolved.connections}
+    conns = {(c.source, c.destination) for c in resolved.connections}
     for i in range(1, n + 1):
         assert (f"plant.q[{i}]", f"controller.q[{i}]") in conns
         assert (f"plant.qd[{i}]", f"controller.qd[{i}]") in conns
@@ -378,8 +378,8 @@ interpolation = "previous"
 """
     s = load_scenario(write(fmus, BASE.format(plant_extra="", extra=extra)))
     r = resolve_scenario(s)
-    q = [c for c in r.connections if c.target.startswith("controller.q[")]
-    assert [(c.source, c.target, c.gain, c.offset) for c in q] == [
+    q = [c for c in r.connections if c.destination.startswith("controller.q[")]
+    assert [(c.source, c.destination, c.gain, c.offset) for c in q] == [
         (f"plant.q[{i}]", f"controller.q[{i}]", -1.0, 0.5) for i in (1, 2, 3)]
     assert all(c.gain is None for c in r.connections if c not in q)
     noise = [x for x in r.stimuli if x.kind == "noise"]

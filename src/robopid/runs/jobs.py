@@ -42,7 +42,7 @@ def variant_job(resolved: ResolvedScenario, label: str) -> dict:
     return _plain({
         "label": label,
         "components": components,
-        "connections": [{"source": c.source, "target": c.target, "gain": c.gain, "offset": c.offset}
+        "connections": [{"source": c.source, "target": c.destination, "gain": c.gain, "offset": c.offset}
                         for c in resolved.connections],
         "stimuli": [{"target": s.target, "kind": s.signal.kind, "key": s.key, "fields": s.signal.to_plain()["fields"]}
                     for s in resolved.stimuli],

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from robopid.cosim.connections import Connection
 from robopid.cosim.master import Experiment
 from robopid.cosim.stimuli import Signal
 
@@ -46,15 +47,14 @@ class ComponentSpec:
 
 @dataclass(frozen=True)
 class ConnectionSpec:
-    """``[[connections]]``: ``target = gain * source + offset`` (``component.variable`` names).
+    """``[[connections]]``: the master's own `Connection` (``to = gain * from + offset``; names as
+    written, an array name not yet expanded to its elements) and the entry it came from.
 
     ``gain = None`` means 1 and asks the master to check that the two units are equal.
     """
 
-    source: str
-    target: str
-    gain: float | None = None
-    offset: float = 0.0
+    connection: Connection
+    key: str = field(default="", compare=False)  # the [[connections]] entry, e.g. "connections[2]"
 
 
 #: kind -> (required fields, optional fields with defaults) of a scenario file; values in SI units;

@@ -16,6 +16,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from robopid.cosim.algorithm import CouplingScheme
+from robopid.cosim.connections import Connection
 from robopid.cosim.master import Experiment
 from robopid.cosim.stimuli import Constant, Step, StimulusError, signal_from_plain
 
@@ -142,7 +143,7 @@ def _parse_connections(doc, ck: _Checker, comps) -> list[ConnectionSpec]:
             if val is not None and ck.name_ref(val, f"{path}.{key}", comps) is None:
                 ok = False
         if src and dst and ok:
-            out.append(ConnectionSpec(src, dst, gain, offset))
+            out.append(ConnectionSpec(Connection.between(src, dst, gain, offset), path))
     return out
 
 

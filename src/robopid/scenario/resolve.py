@@ -9,10 +9,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from robopid.cosim.checks import connection_problems, value_problems
+from robopid.cosim.connections import Connection
 from robopid.cosim.fmu import Variable
 from robopid.cosim.stimuli import GaussianNoise
 
-from .model import ComponentSpec, ConnectionSpec, Scenario, StimulusSpec, Value, _frozen
+from .model import ComponentSpec, Scenario, StimulusSpec, Value, _frozen
 from .problems import (
     _INDEXED,
     ScenarioError,
@@ -34,7 +35,7 @@ class ResolvedScenario:
     scenario: Scenario
     variables: Mapping[str, Mapping[str, Variable]]
     parameters: Mapping[str, Mapping[str, Mapping[str, Value]]]
-    connections: tuple[ConnectionSpec, ...]
+    connections: tuple[Connection, ...]
     stimuli: tuple[StimulusSpec, ...]
     record: tuple[str, ...]
 
@@ -154,28 +155,29 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
                 vals[comp][var] = value
         per_variant[v.label] = {n: _frozen(d) for n, d in vals.items()}
 
-    # connections: explicit, then equal names
-    connections: list[ConnectionSpec] = []
+    # connections: explicit, then equal names (the master's Connection, one per element)
+    connections: list[Connection] = []
     targets: dict[str, str] = {}
-    for k, c in enumerate(scenario.connections, start=1):
-        src = lookup(c.source, f"connections[{k}].from", ("output",))
-        dst = lookup(c.target, f"connections[{k}].to", ("input",))
+    for spec in scenario.connections:
+        c, key = spec.connection, spec.key
+        src = lookup(c.source, f"{key}.from", ("output",))
+        dst = lookup(c.destination, f"{key}.to", ("input",))
         if src is None or dst is None:
             continue
         if len(src) != len(dst):
-            ck.add(f"connections[{k}]", f"{c.source} has {len(src)} elements, {c.target} has {len(dst)}")
+            ck.add(key, f"{c.source} has {len(src)} elements, {c.destination} has {len(dst)}")
             continue
         for s, d in zip(src, dst):
             if d in targets:
-                ck.add(f"connections[{k}].to", f"{d} is already driven by {targets[d]}")
+                ck.add(f"{key}.to", f"{d} is already driven by {targets[d]}")
                 continue
-            s_info = known[s.split(".", 1)[0]].get(s.split(".", 1)[1])
-            d_info = known[d.split(".", 1)[0]].get(d.split(".", 1)[1])
+            s_info = known[s.split(".", 1)[0]].get(s.split(".", 1)[1]) if s.split(".", 1)[0] in known else None
+            d_info = known[d.split(".", 1)[0]].get(d.split(".", 1)[1]) if d.split(".", 1)[0] in known else None
             if s_info is not None and d_info is not None:  # the master's own check
                 for problem in connection_problems(s, s_info, d, d_info, c.gain, c.offset):
-                    ck.add(f"connections[{k}]", problem)
+                    ck.add(key, problem)
             targets[d] = s
-            connections.append(ConnectionSpec(s, d, c.gain, c.offset))
+            connections.append(Connection.between(s, d, c.gain, c.offset))
     stim_targets = set()
     stimuli: list[StimulusSpec] = []
     for s in scenario.stimuli:
@@ -206,7 +208,7 @@ def _resolve(scenario: Scenario, descriptions: Mapping[str, Mapping[str, Variabl
                 sources = [o for o in outputs.get(vname, []) if o != cname]
                 if len(sources) == 1:
                     targets[ref] = f"{sources[0]}.{vname}"
-                    connections.append(ConnectionSpec(f"{sources[0]}.{vname}", ref))
+                    connections.append(Connection.between(f"{sources[0]}.{vname}", ref))
                 elif len(sources) > 1:
                     ck.add("connections", f"input {ref} matches outputs of several components {sources}; "
                            "connect it explicitly and set scenario.connect_by_name = false")
@@ -251,7 +253,7 @@ def _check_variant_fmus(scenario: Scenario, known, connections, stimuli, record,
             spec = scenario.components[name]
             replacement = _read_description(ComponentSpec(name, file, spec.parameters, spec.start,
                                                           spec.step_multiple), ck)
-            used = {ref.split(".", 1)[1] for c in connections for ref in (c.source, c.target)
+            used = {ref.split(".", 1)[1] for c in connections for ref in (c.source, c.destination)
                     if ref.split(".", 1)[0] == name}
             used |= {s.target.split(".", 1)[1] for s in stimuli if s.target.split(".", 1)[0] == name}
             used |= {ref.split(".", 1)[1] for ref in record if ref.split(".", 1)[0] == name}

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from toy_fmus import declare_no_feedthrough, toy_controller_source
 
+from robopid.cosim.stimuli import KINDS, Step
 from robopid.errors import RobopidError
 from robopid.scenario import ScenarioError, load_scenario, parse_scenario, resolve_scenario
 
@@ -138,7 +139,7 @@ def test_shipped_scenario_parses_and_resolves_against_contract_fmus(path, fmus):
     scenario = load_scenario(copy)  # checked against FMUs with the ARCHITECTURE.md variable names
     resolved = resolve_scenario(scenario)
     n = 6 if path.stem == "neuroarm6" else 3
-    conns = {(c.source, c.target) for c in resolved.connections}
+    conns = {(c.source, c.destination) for c in resolved.connections}
     for i in range(1, n + 1):
         assert (f"plant.q[{i}]", f"controller.q[{i}]") in conns
         assert (f"plant.qd[{i}]", f"controller.qd[{i}]") in conns
@@ -156,10 +157,9 @@ def test_paper_fig5_content():
     assert s.components["controller"].parameters["lambda"] == 0.5
     assert s.components["plant"].parameters["q0[2]"] == pytest.approx(math.pi / 4, abs=1e-16)
     assert dict(s.variants[3].overrides) == {f"plant.mass_factor[{i}]": 1.3 for i in (1, 2, 3)}
-    assert s.experiment.stop == 20.0 and s.experiment.step == 0.001
+    assert s.experiment.stop_s == 20.0 and s.experiment.step_size_s == 0.001
     dist = [x for x in s.stimuli if x.target == "plant.tau_dist[1]"]
-    assert len(dist) == 1 and dist[0].kind == "step" and dict(dist[0].fields)["time"] == 10.0
-    assert dict(dist[0].fields)["after"] == 1.0
+    assert len(dist) == 1 and dist[0].signal == Step(time_s=10.0, before=0.0, after=1.0)
     assert s.metrics.disturbance_time == 10.0 and s.metrics.reference == (1.0, 1.0, 1.0)
     s6 = load_scenario(ROOT / "scenarios" / "paper_fig6.toml")
     assert s6.components["controller"].parameters["lambda"] == 0.1
@@ -170,7 +170,7 @@ def test_noise_scenario_channels_are_independent():
     s = load_scenario(ROOT / "scenarios" / "noise.toml")
     noise = [x for x in s.stimuli if x.kind == "noise"]
     assert [x.target for x in noise] == [f"controller.q[{i}]" for i in (1, 2, 3)]
-    assert len({x.fields["seed"] for x in noise}) == 3
+    assert len({x.signal.seed for x in noise}) == 3
     assert {v.overrides["controller.lambda"] for v in s.variants} == {0.5, 0.1}
 
 
@@ -378,12 +378,12 @@ interpolation = "previous"
 """
     s = load_scenario(write(fmus, BASE.format(plant_extra="", extra=extra)))
     r = resolve_scenario(s)
-    q = [c for c in r.connections if c.target.startswith("controller.q[")]
-    assert [(c.source, c.target, c.gain, c.offset) for c in q] == [
+    q = [c for c in r.connections if c.destination.startswith("controller.q[")]
+    assert [(c.source, c.destination, c.gain, c.offset) for c in q] == [
         (f"plant.q[{i}]", f"controller.q[{i}]", -1.0, 0.5) for i in (1, 2, 3)]
     assert all(c.gain is None for c in r.connections if c not in q)
     noise = [x for x in r.stimuli if x.kind == "noise"]
-    assert [x.fields["seed"] for x in noise] == [7, 8, 9]
+    assert [x.signal.seed for x in noise] == [7, 8, 9]
     tables = [x for x in r.stimuli if x.kind == "table"]
     assert [x.target for x in tables] == [f"plant.tau_dist[{i}]" for i in (1, 2, 3)]
     assert r.parameters["nominal"]["plant"]["q0[2]"] == pytest.approx(math.pi / 4)
@@ -672,6 +672,15 @@ def test_docs_describe_every_key():
             assert f"`{f}`" in row, f"stimulus field {kind}.{f} undocumented"
 
 
+
+def test_scenario_stimulus_fields_are_the_master_signals_fields():
+    """A [[stimuli]] table is a cosim signal's plain form: same kinds, same field names."""
+    from robopid.scenario import STIMULUS_FIELDS
+
+    assert set(STIMULUS_FIELDS) == set(KINDS)
+    for kind, (required, optional) in STIMULUS_FIELDS.items():
+        assert {*required, *optional} == set(KINDS[kind].plain_fields), kind
+
 def test_missing_fmu_hint_gives_the_command_that_builds_it(tmp_path):
     """Issue #12: the hint names the build command of that FMU: the built-ins' plain command, a
     robot FMU's --robot/--name (and --engines for an engine plant), with its --out folder."""
@@ -725,3 +734,98 @@ def test_the_shipped_list_is_complete():
     assert all(path.is_file() for path in SHIPPED)
     if tracked.returncode == 0 and tracked.stdout.strip():
         assert sorted(Path(line).stem for line in tracked.stdout.split()) == sorted(SHIPPED_NAMES)
+
+
+# --- one validator: the scenario resolver and the master decide alike what may be set ---------------
+
+_SETTABLE_CASES = [  # (variable XML attributes, value, settable before initialization by FMI 2.0 section 4.2.4)
+    ('name="x" valueReference="1" causality="local" variability="continuous" initial="exact"', 0.5, True),
+    ('name="y" valueReference="2" causality="output" variability="continuous" initial="exact"', 0.5, True),
+    ('name="g" valueReference="3" causality="calculatedParameter" variability="fixed" initial="approx"', 2.0, True),
+    ('name="kp" valueReference="4" causality="calculatedParameter" variability="fixed" initial="calculated"', 1.0,
+     False),
+    ('name="z" valueReference="5" causality="output" variability="continuous"', 1.0, False),  # initial calculated
+    ('name="c" valueReference="6" causality="local" variability="constant"', 1.0, False),
+]
+
+
+def _initial_fmu(path: Path) -> Path:
+    """A modelDescription whose variables exercise ``initial``, ``max`` and a constant (no binary)."""
+    xml_vars = ""
+    for attrs, _, _ in _SETTABLE_CASES:  # FMI 2.0: a start value with initial exact/approx and on constants only
+        start = ' start="0.0"' if any(w in attrs for w in ('"exact"', '"approx"', '"constant"')) else ""
+        xml_vars += f'    <ScalarVariable {attrs}><Real{start}/></ScalarVariable>\n'
+    xml_vars += ('    <ScalarVariable name="p" valueReference="7" causality="parameter" variability="fixed" '
+                 'initial="exact"><Real start="0.5" min="0" max="1"/></ScalarVariable>\n')
+    xml = f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Init" guid="{{00000000-0000-0000-0000-000000000002}}"
+    variableNamingConvention="structured" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="Init" canHandleVariableCommunicationStepSize="true"/>
+  <ModelVariables>
+{xml_vars}  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+      <Unknown index="2"/>
+      <Unknown index="5"/>
+    </Outputs>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("modelDescription.xml", xml)
+    return path
+
+
+def _master_problems(fmu: Path, parameters: dict, start_values: dict) -> list[str]:
+    """The master's own check of one component (its FmuDescription from the same modelDescription)."""
+    from fmpy import read_model_description
+
+    from robopid.cosim import Component, System
+    from robopid.cosim.fmu import FmuDescription, variables_of
+    from robopid.cosim.master import _check_system
+
+    desc = FmuDescription(fmu, "Init", "guid", "Init", None, variables_of(read_model_description(str(fmu))), {},
+                          fmu.parent)
+    return _check_system(System([Component("m", fmu, parameters, start_values)]), {"m": desc}, [])
+
+
+@pytest.mark.parametrize("attrs, value, settable", _SETTABLE_CASES, ids=[c[0].split('"')[1] for c in _SETTABLE_CASES])
+def test_scenario_and_master_agree_on_start_values(tmp_path, attrs, value, settable):
+    """FMI 2.0 lets a variable with initial exact/approx (any causality but independent) take a
+    start value before initialization; the scenario used to refuse what the master accepted
+    (a local or output with initial exact)."""
+    fmu = _initial_fmu(tmp_path / "fmus" / "Init.fmu")
+    name = attrs.split('"')[1]
+    path = tmp_path / "s.toml"
+    path.write_text(f'[components.m]\nfmu = "fmus/Init.fmu"\n[components.m.start]\n{name} = {value}\n'
+                    '[experiment]\nstop = 1.0\nstep = 0.1\n')
+    master = _master_problems(fmu, {}, {name: value})
+    if settable:
+        resolved = resolve_scenario(load_scenario(path))
+        assert resolved.parameters["nominal"]["m"][name] == value
+        assert master == []
+    else:
+        with pytest.raises(ScenarioError) as info:
+            load_scenario(path)
+        assert f"{name} cannot be set" in problems_of(info)[f"components.m.start.{name}"]
+        assert len(master) == 1 and f"start value '{name}': cannot be set" in master[0]
+
+
+@pytest.mark.parametrize("value, expected", [
+    (1.5, "1.5 is above the declared max = 1"), (-0.1, "-0.1 is below the declared min = 0"),
+    ("fast", "is Real, got string 'fast'"), (True, "is Real, got boolean True"),
+])
+def test_scenario_and_master_refuse_the_same_parameter_values(tmp_path, value, expected):
+    """Type and declared range [min, max] of a parameter, checked by the one validator for both."""
+    fmu = _initial_fmu(tmp_path / "fmus" / "Init.fmu")
+    toml_value = {True: "true"}.get(value, f'"{value}"' if isinstance(value, str) else value)
+    path = tmp_path / "s.toml"
+    path.write_text(f'[components.m]\nfmu = "fmus/Init.fmu"\n[components.m.parameters]\np = {toml_value}\n'
+                    '[experiment]\nstop = 1.0\nstep = 0.1\n')
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert problems_of(info) == {"components.m.parameters.p": f"p {expected}"}
+    master = _master_problems(fmu, {"p": value}, {})
+    assert master == [f"component 'm' parameter 'p': {expected}"]
+    assert _master_problems(fmu, {"p": 1.0}, {}) == [] and _master_problems(fmu, {"p": 0}, {}) == []

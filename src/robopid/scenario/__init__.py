@@ -18,7 +18,6 @@ from .model import (
                     STIMULUS_FIELDS,
                     ComponentSpec,
                     ConnectionSpec,
-                    ExperimentSpec,
                     FiguresSpec,
                     MetricsSpec,
                     RecordSpec,
@@ -30,7 +29,7 @@ from .model import (
 )
 from .parse import KEYS, load_scenario, parse_scenario
 from .problems import Problem, ScenarioError
-from .resolve import ResolvedScenario, VariableInfo, resolve_scenario, variant_fmu
+from .resolve import ResolvedScenario, resolve_scenario, variant_fmu
 
 __all__ = [
     "ScenarioError",
@@ -40,13 +39,11 @@ __all__ = [
     "ComponentSpec",
     "ConnectionSpec",
     "StimulusSpec",
-    "ExperimentSpec",
     "RecordSpec",
     "VariantSpec",
     "MetricsSpec",
     "FiguresSpec",
     "ResolvedScenario",
-    "VariableInfo",
     "Value",
     "load_scenario",
     "parse_scenario",

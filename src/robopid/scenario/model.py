@@ -10,6 +10,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from robopid.cosim.connections import Connection
+from robopid.cosim.master import Experiment
+from robopid.cosim.stimuli import Signal
+
 Value = float | int | bool | str
 
 
@@ -43,18 +47,18 @@ class ComponentSpec:
 
 @dataclass(frozen=True)
 class ConnectionSpec:
-    """``[[connections]]``: ``target = gain * source + offset`` (``component.variable`` names).
+    """``[[connections]]``: the master's own `Connection` (``to = gain * from + offset``; names as
+    written, an array name not yet expanded to its elements) and the entry it came from.
 
     ``gain = None`` means 1 and asks the master to check that the two units are equal.
     """
 
-    source: str
-    target: str
-    gain: float | None = None
-    offset: float = 0.0
+    connection: Connection
+    key: str = field(default="", compare=False)  # the [[connections]] entry, e.g. "connections[2]"
 
 
-#: kind -> (required fields, optional fields with defaults); values in SI units
+#: kind -> (required fields, optional fields with defaults) of a scenario file; values in SI units;
+#: the kinds and field names are those of `robopid.cosim.stimuli` (``Signal.to_plain``)
 STIMULUS_FIELDS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
     "constant": (("value",), {}),
     "step": (("time", "after"), {"before": 0.0}),
@@ -77,22 +81,17 @@ _CHOICES = {"interpolation": ("linear", "previous"), "filter": ("first_order", "
 
 @dataclass(frozen=True)
 class StimulusSpec:
-    """``[[stimuli]]``: a signal on an input (``noise``: added to the input's connection)."""
+    """``[[stimuli]]``: the master's own signal (`robopid.cosim.stimuli`) on the input ``target``
+    (``noise``: added to the input's connection), and the entry it came from for messages."""
 
     target: str
-    kind: str
-    fields: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
+    signal: Signal
     key: str = field(default="", compare=False)  # the [[stimuli]] entry it came from, e.g. "stimuli[2]"
 
-
-@dataclass(frozen=True)
-class ExperimentSpec:
-    """``[experiment]``: times in s; ``algorithm`` "gauss-seidel" or "jacobi"."""
-
-    stop: float
-    step: float
-    start: float = 0.0
-    algorithm: str = "gauss-seidel"
+    @property
+    def kind(self) -> str:
+        """The ``kind`` of the scenario file ("constant", "step", ..., "noise")."""
+        return self.signal.kind
 
 
 @dataclass(frozen=True)
@@ -147,7 +146,7 @@ class Scenario:
     components: Mapping[str, ComponentSpec]
     connections: tuple[ConnectionSpec, ...]
     stimuli: tuple[StimulusSpec, ...]
-    experiment: ExperimentSpec
+    experiment: Experiment  # the master's own: times in s, CouplingScheme
     record: RecordSpec
     variants: tuple[VariantSpec, ...]
     metrics: MetricsSpec

@@ -79,7 +79,7 @@ def resolve_target(name: str, resolved: ResolvedScenario, key: str, ck: _Checker
     if names is None:
         ck.add(key, _unknown(head, rest, variables, fmu, ("parameter", "input")))
         return None
-    driven = {c.target: c.source for c in resolved.connections}
+    driven = {c.destination: c.source for c in resolved.connections}
     driven.update({s.target: f"the {s.kind} stimulus {s.key}" for s in resolved.stimuli})
     sections = []
     for n in names:
@@ -172,7 +172,7 @@ def record_every_for_step(step_s: float, resolved: ResolvedScenario) -> int | No
     ``experiment.step``, s) at communication step ``step_s``: ``interval / step_s`` when that is an
     integer, 1 when ``step_s`` ≥ the interval; None when ``step_s`` is finer but does not divide it."""
     sc = resolved.scenario
-    interval = sc.record.every * sc.experiment.step
+    interval = sc.record.every * sc.experiment.step_size_s
     k = interval / step_s
     if abs(k - round(k)) <= 1e-9 * max(1.0, k) and round(k) >= 1:
         return round(k)
@@ -191,13 +191,13 @@ def check_step(step_s: float, resolved: ResolvedScenario, key: str, ck: _Checker
     if step_s <= 0:
         ck.add(key, f"the communication step must be > 0 s, got {step_s!r}")
         return False
-    k = (ex.stop - ex.start) / step_s
+    k = (ex.stop_s - ex.start_s) / step_s
     if abs(k - round(k)) > 1e-9 * max(1.0, k):
-        ck.add(key, f"step {step_s!r} s does not divide the experiment [{ex.start!r}, {ex.stop!r}] s")
+        ck.add(key, f"step {step_s!r} s does not divide the experiment [{ex.start_s!r}, {ex.stop_s!r}] s")
         return False
     every = record_every_for_step(step_s, resolved)
     if every is None:
-        interval = resolved.scenario.record.every * ex.step
+        interval = resolved.scenario.record.every * ex.step_size_s
         ck.add(key, f"step {step_s!r} s does not divide the scenario's recording interval {interval!r} s "
                f"(record.every × experiment.step): the recorded time grid would change")
         return False

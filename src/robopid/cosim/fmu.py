@@ -354,6 +354,7 @@ class FmuInstance:
         self.description = description
         self.name = instance_name
         self.log_messages: collections.deque[str] = collections.deque(maxlen=LOG_BUFFER_SIZE)
+        self.logging_on = bool(logging_on)
         self.failed = False  # returned fmi2Error or fmi2Fatal: no fmi2Terminate any more
         self.fatal = False  # returned fmi2Fatal: no FMI call at all any more (FMI 2.0, 2.1.3)
         self._log_id = next(_log_ids)
@@ -425,6 +426,48 @@ class FmuInstance:
             else:
                 self.call("setString", vrs, [str(v) for v in vals])
 
+    def terminate(self) -> bool:
+        """fmi2Terminate if initialized and not failed (FMI 2.0 allows it only then); never raises.
+
+        Returns True if the instance is still usable afterwards (it may be reset), False after a
+        failed call (the instance is then marked failed).
+        """
+        if not self._instantiated or self.fatal or self.failed:
+            return False
+        if not self.initialized:
+            return True
+        self.initialized = False
+        try:
+            self.slave.terminate()
+        except fmpy.fmi1.FMICallException as exc:
+            self.note_failure(max(int(exc.status), 3))
+            return False
+        except Exception:  # noqa: BLE001 - cleanup must go on; the FMU's log has the cause
+            self.failed = True
+            return False
+        return True
+
+    def reset(self) -> bool:
+        """fmi2Reset: back to the state right after instantiation, ready for setupExperiment.
+
+        Returns False (and changes nothing else) when the instance cannot be reset: it failed or
+        was fatal, is closed, or the FMU refused (then marked failed or fatal); the caller must
+        then :meth:`close` it. The log buffer is emptied on success.
+        """
+        if not self._instantiated or self.fatal or self.failed:
+            return False
+        try:
+            self.slave.reset()
+        except fmpy.fmi1.FMICallException as exc:
+            self.note_failure(max(int(exc.status), 3))
+            return False
+        except Exception:  # noqa: BLE001 - a binary without fmi2Reset, a ctypes error
+            self.failed = True
+            return False
+        self.initialized = False
+        self.log_messages.clear()
+        return True
+
     def close(self, abandon: bool = False) -> None:
         """Terminate (if initialized and not failed) and free the instance (library stays
         loaded); never raises. An instance still in initialization mode (another component
@@ -437,15 +480,12 @@ class FmuInstance:
         """
         if not self._instantiated:
             return
-        self._instantiated = False
         if abandon or self.fatal:
+            self._instantiated = False
             _log_targets.pop(self._log_id, None)
             return
-        if self.initialized and not self.failed:
-            try:
-                self.slave.terminate()
-            except Exception:  # noqa: BLE001 - cleanup must go on; the FMU's log has the cause
-                pass
+        self.terminate()
+        self._instantiated = False
         try:
             # fmi2FreeInstance only: the shared library stays loaded for the process (dlopen is
             # reference-counted, so a later instance reuses it); unloading a library that embeds
@@ -458,4 +498,86 @@ class FmuInstance:
 
 
 
-__all__ = ["Variable", "FmuDescription", "FmuInstance", "load_fmu", "check_fmu", "FmiCallFailed", "LOG_BUFFER_SIZE"]
+class InstanceCache:
+    """FMU instances kept across runs: one :class:`FmuInstance` per (component name, FMU file).
+
+    ``simulate(..., instances=cache)`` takes an instance with :meth:`acquire` (a kept one after
+    fmi2Reset, else a new one) and hands them all back with :meth:`release` when the run ends: a
+    healthy instance is terminated and kept; one that failed (fmi2Error), was fatal, or whose
+    fmi2Terminate / fmi2Reset failed is freed (or abandoned, as :meth:`FmuInstance.close`) and
+    the next run instantiates a new one.  :meth:`close` (or leaving a ``with`` block) frees all.
+
+    An instance is kept for its :class:`FmuDescription` (a rebuilt FMU file is a new description:
+    the old instance is freed) and its ``logging_on``.  ``instantiated`` and ``reused`` count the
+    instances made and the resets done.  Thread-safe; an instance is never handed out twice.
+    """
+
+    def __init__(self) -> None:
+        self._idle: dict[tuple[str, str], FmuInstance] = {}
+        self._lock = threading.Lock()
+        self.instantiated = 0
+        self.reused = 0
+
+    @staticmethod
+    def _key(description: FmuDescription, instance_name: str) -> tuple[str, str]:
+        return instance_name, str(Path(description.path).resolve())
+
+    def __len__(self) -> int:
+        """Number of instances kept (idle)."""
+        return len(self._idle)
+
+    def acquire(self, description: FmuDescription, instance_name: str, logging_on: bool = True) -> FmuInstance:
+        """A kept instance of ``description`` named ``instance_name`` after a successful
+        fmi2Reset, else a new instance (raises as :class:`FmuInstance` does)."""
+        with self._lock:
+            kept = self._idle.pop(self._key(description, instance_name), None)
+        if kept is not None:
+            if kept.description is description and kept.logging_on == bool(logging_on) and kept.reset():
+                self.reused += 1
+                return kept
+            kept.close()  # closes without any FMI call if it turned fatal
+        instance = FmuInstance(description, instance_name, logging_on)
+        self.instantiated += 1
+        return instance
+
+    def release(self, instances, abandon_models=frozenset()) -> None:
+        """Take back the instances of a finished run (never raises).
+
+        ``abandon_models``: ids of descriptions with an instance that returned fmi2Fatal; every
+        instance of those FMUs, also a kept one, is abandoned without an FMI call (FMI 2.0).
+        """
+        abandon = set(abandon_models) | {id(i.description) for i in instances if i.fatal}
+        leftovers = []
+        if abandon:
+            with self._lock:
+                for key in [k for k, i in self._idle.items() if id(i.description) in abandon]:
+                    leftovers.append(self._idle.pop(key))
+        for instance in instances:
+            if id(instance.description) in abandon or not instance.terminate():
+                leftovers.append(instance)
+                continue
+            with self._lock:
+                key = self._key(instance.description, instance.name)
+                if key in self._idle:
+                    leftovers.append(instance)
+                else:
+                    self._idle[key] = instance
+        for instance in leftovers:
+            instance.close(abandon=id(instance.description) in abandon)
+
+    def close(self) -> None:
+        """Free every kept instance (terminated already; the FMU libraries stay loaded)."""
+        with self._lock:
+            idle, self._idle = list(self._idle.values()), {}
+        for instance in idle:
+            instance.close()
+
+    def __enter__(self) -> "InstanceCache":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+__all__ = ["Variable", "FmuDescription", "FmuInstance", "InstanceCache", "load_fmu", "check_fmu", "FmiCallFailed",
+           "LOG_BUFFER_SIZE"]

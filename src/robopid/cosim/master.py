@@ -35,7 +35,7 @@ from robopid.cosim.errors import (
     FmuFileError,
     SystemCheckError,
 )
-from robopid.cosim.fmu import FmiCallFailed, FmuDescription, FmuInstance, load_fmu
+from robopid.cosim.fmu import FmiCallFailed, FmuDescription, FmuInstance, InstanceCache, load_fmu
 from robopid.cosim.recorders import Recorder, Results
 from robopid.cosim.stimuli import Signal
 
@@ -354,6 +354,7 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     observers: Sequence[Observer] = (),
     max_memory_bytes: int | None = None,
+    instances: InstanceCache | None = None,
 ) -> Results:
     """Run ``system`` over ``experiment`` and return the recorded time series.
 
@@ -377,6 +378,10 @@ def simulate(
     max_memory_bytes : int, optional
         Refuse (ExperimentError) a run that would allocate more than this before its first step
         (default :func:`run_memory_limit`: ``$ROBOPID_MAX_MEMORY_MB`` or half the machine's memory).
+    instances : InstanceCache, optional
+        Keep the FMU instances for the next run with the same cache: a kept instance is reset
+        (fmi2Reset) instead of freed and instantiated again; results are the same as with new
+        instances.  Default: new instances, freed at the end of the run.
 
     Returns
     -------
@@ -450,12 +455,15 @@ def simulate(
         indices = np.append(indices, np.int64(n_steps))
     recorder = Recorder(record, indices, experiment.start_s, experiment.step_size_s)
 
-    instances: list[FmuInstance] = []
+    cache, instances = instances, []  # the caller's InstanceCache; this run's FmuInstances
     current = None
     try:
         for comp in system.components:
             current = comp.name
-            instance = FmuInstance(descriptions[comp.name], comp.name, comp.logging_on)
+            if cache is None:
+                instance = FmuInstance(descriptions[comp.name], comp.name, comp.logging_on)
+            else:
+                instance = cache.acquire(descriptions[comp.name], comp.name, comp.logging_on)
             instances.append(instance)
             instance.call("setupExperiment", None, experiment.start_s, experiment.stop_s)
             instance.set_values({**comp.parameters, **comp.start_values})
@@ -507,8 +515,11 @@ def simulate(
         raise CosimError(current or "?", exc.function, experiment.start_s, exc.status, logs, recorder.results()) from None
     finally:
         fatal_models = {id(i.description) for i in instances if i.fatal}
-        for instance in instances:
-            instance.close(abandon=id(instance.description) in fatal_models)
+        if cache is not None:  # healthy instances are kept (terminated), the others freed
+            cache.release(instances, fatal_models)
+        else:
+            for instance in instances:
+                instance.close(abandon=id(instance.description) in fatal_models)
 
 
 def _step_callback(observers, progress, n_steps):

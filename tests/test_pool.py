@@ -205,6 +205,7 @@ def test_an_interrupted_pool_leaves_no_process_and_no_folder(tmp_path, executor,
     child = subprocess.Popen([sys.executable, "-c", _INTERRUPTED_CHILD, str(SRC), executor, str(marks)],
                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
+        assert child.stdout.readline().strip() == "RESULT 0 done"  # delivered before the interruption
         deadline = time.monotonic() + 120
         while len([p for p in marks.iterdir() if p.name.startswith("long")]) < 2:  # both workers busy
             assert child.poll() is None and time.monotonic() < deadline, child.communicate()
@@ -218,9 +219,7 @@ def test_an_interrupted_pool_leaves_no_process_and_no_folder(tmp_path, executor,
             child.kill()
             child.wait()
     assert child.returncode == 130, err[-3000:]
-    lines = out.splitlines()
-    assert "RESULT 0 done" in lines  # delivered before the interruption
-    assert lines[-1].startswith("INTERRUPTED") and len([ln for ln in lines if ln.startswith("RESULT")]) == 1
+    assert out.splitlines() == ["INTERRUPTED RunInterrupted"]  # nothing reported after the signal
     assert_gone(family)
     assert list(scratch.iterdir()) == []
 
@@ -274,9 +273,7 @@ def test_dask_pool_on_a_scheduler_and_workers_started_by_hand(arm_jobs, tmp_path
     jobs, expected = arm_jobs
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), str(HERE)]),
-               DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1",
-               DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION="1.0", TMPDIR=str(tmp_path))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), str(HERE)]), TMPDIR=str(tmp_path))
     started = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
                                  "--port", str(port), "--no-dashboard"], env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]

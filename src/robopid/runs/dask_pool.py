@@ -6,13 +6,14 @@ processes with one thread each (closed at the end, with its folders); with one i
 :class:`~robopid.cosim.fmu.InstanceCache` (a worker plugin; freed when the worker closes).
 
 A task exception is a "failed" result, not retried. A worker lost under a job (crash, SIGKILL):
-the scheduler starts the job once more elsewhere and gives up after that (its
-``distributed.scheduler.allowed-failures`` = 1 and ``worker-saturation`` = 1.0, see
-:data:`SCHEDULER_CONFIG`: set here for the local cluster; a scheduler started by hand needs
-``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=1`` and
-``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0`` in its environment). Jobs and
-values go through Dask's own serialization (the pool has no control over it on a remote cluster);
-the workers import the task by its ``"module:function"`` name.
+the job is started once more, on another worker, and is "failed" if that worker is lost too.
+The pool counts the *starts* of each job on the scheduler (a job records its start there before it
+runs, and a third start returns at once as lost): Dask's own count (``allowed-failures``) also
+counts the jobs that only waited on a lost worker. The local cluster's scheduler is given a
+large ``allowed-failures`` for that reason; a scheduler started by hand keeps its own (default 3).
+Jobs and values go through Dask's own serialization (the pool has no control over it on a remote
+cluster); the workers import the task by its ``"module:function"`` name, and the scheduler (which
+unpickles the task graph) and the workers need this package on their path.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ import os
 import shutil
 import tempfile
 import uuid
-from pathlib import Path
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 
 from distributed.diagnostics.plugin import WorkerPlugin
 from distributed.scheduler import KilledWorker
@@ -38,11 +39,9 @@ __all__ = ["DaskPool", "InstanceCachePlugin"]
 #: Attribute of a ``distributed.Worker`` that holds its InstanceCache.
 CACHE_ATTRIBUTE = "robopid_instance_cache"
 PLUGIN_NAME = "robopid-instance-cache"
-#: Scheduler settings of the local cluster. allowed-failures: a job is started again once after
-#: its worker was lost, then failed (KilledWorker). worker-saturation 1.0: a worker holds only the
-#: job it runs (with more queued on it, a lost worker would count against those jobs too).
-SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": MAX_ATTEMPTS - 1,
-                    "distributed.scheduler.worker-saturation": 1.0}
+#: Scheduler setting of the local cluster: the pool, not Dask, ends a job after MAX_ATTEMPTS
+#: lost workers (Dask counts every job assigned to a lost worker, also one that had not started).
+SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": 10 * MAX_ATTEMPTS}
 
 
 def _worker_cache():  # runs on a Dask worker
@@ -58,19 +57,43 @@ def _worker_cache():  # runs on a Dask worker
     return worker, cache
 
 
+def _start_counters():
+    """``(note_start(key), forget_starts(keys))`` to run on the scheduler (made here, so that
+    they travel by value)."""
+
+    def note_start(key, dask_scheduler=None):
+        starts = dask_scheduler.__dict__.setdefault("robopid_job_starts", {})
+        starts[key] = starts.get(key, 0) + 1
+        return starts[key]
+
+    def forget_starts(keys, dask_scheduler=None):
+        starts = dask_scheduler.__dict__.get("robopid_job_starts", {})
+        return {key: starts.pop(key, 0) for key in keys}
+
+    return note_start, forget_starts
+
+
+_NOTE_START, _FORGET_STARTS = _start_counters()
+
+
 def _run_job(task_spec: str, job: Mapping):  # runs on a Dask worker
-    """``(status, value, arrays, message, worker address)`` of one job."""
+    """``(status, value, arrays, message, worker address, attempt)`` of one job; status "lost"
+    when its workers were lost under it MAX_ATTEMPTS times already (it is not run again)."""
     import numpy as np
+    from distributed import get_client
 
     worker, cache = _worker_cache()
+    attempt = get_client().run_on_scheduler(_NOTE_START, worker.get_current_task())
+    if attempt > MAX_ATTEMPTS:
+        return "lost", None, None, "", worker.address, attempt - 1
     try:
         value, arrays = load_task(task_spec)(job, cache)
         value = json.loads(json.dumps(value))  # JSON data only, as in the local pool
         if arrays is not None:
             arrays = {str(k): np.asarray(v) for k, v in arrays.items()}
-        return "done", value, arrays, "", worker.address
+        return "done", value, arrays, "", worker.address, attempt
     except Exception as exc:  # noqa: BLE001 - the job's failure; the worker lives on
-        return "failed", None, None, failure_text(exc), worker.address
+        return "failed", None, None, failure_text(exc), worker.address, attempt
 
 
 def _path_preload() -> str:
@@ -103,9 +126,23 @@ class InstanceCachePlugin(WorkerPlugin):
             cache.close()
 
 
-def _suspicious(keys, dask_scheduler=None):  # runs on the scheduler
-    """How often each task's worker was lost under it (attempts = 1 + that)."""
-    return {key: (dask_scheduler.tasks[key].suspicious if key in dask_scheduler.tasks else 0) for key in keys}
+def _resource_tracker_pid():
+    from multiprocessing import resource_tracker
+
+    return getattr(getattr(resource_tracker, "_resource_tracker", None), "_pid", None)
+
+
+def _stop_resource_tracker() -> None:
+    """End multiprocessing's resource-tracker process (started for the local cluster's workers;
+    it would otherwise live as long as this process). Private API of CPython 3.8+: best effort."""
+    from multiprocessing import resource_tracker
+
+    stop = getattr(getattr(resource_tracker, "_resource_tracker", None), "_stop", None)
+    if stop is not None:
+        try:
+            stop()
+        except Exception:  # noqa: BLE001 - it ends with this process anyway
+            pass
 
 
 class DaskPool:
@@ -134,6 +171,7 @@ class DaskPool:
         self._cluster = None
         self._tmp_root: str | None = None
         self._worker_ids: dict[str, int] = {}
+        self._own_tracker = False
 
     def __enter__(self) -> "DaskPool":
         self.start()
@@ -151,6 +189,7 @@ class DaskPool:
 
         try:
             if self.scheduler_address is None:
+                self._own_tracker = _resource_tracker_pid() is None
                 self._tmp_root = tempfile.mkdtemp(prefix="robopid-dask-")
                 worker_tmp = os.path.join(self._tmp_root, "tmp")
                 os.mkdir(worker_tmp)
@@ -182,6 +221,9 @@ class DaskPool:
                 if self._cluster is not None:
                     cluster, self._cluster = self._cluster, None
                     cluster.close(timeout=self.stop_timeout_s)
+                if self._own_tracker:  # started by the cluster's multiprocessing: no child left
+                    self._own_tracker = False
+                    _stop_resource_tracker()
             finally:
                 interrupts.clear()
                 if self._tmp_root is not None:
@@ -190,6 +232,11 @@ class DaskPool:
 
     def _worker_id(self, address: str) -> int:
         return self._worker_ids.setdefault(address, len(self._worker_ids))
+
+    @staticmethod
+    def _lost(index: int, attempts: int, detail: str) -> str:
+        return (f"WorkerDied: the Dask worker was lost while running job {index}, on each of {attempts} "
+                f"attempts{detail}")
 
     def run(self, jobs: Sequence[Mapping], on_result: Callable[[RunResult], None]) -> None:
         """Run every job (indexed by position); ``on_result`` in this thread as each ends.
@@ -209,21 +256,23 @@ class DaskPool:
                     future = client.submit(_run_job, self.task, job, pure=False, retries=0,
                                            key=f"robopid-job-{run_id}-{index}")
                     futures[future.key] = (index, future)
-                for future in as_completed([f for _, f in futures.values()]):
+                for future, outcome in as_completed([f for _, f in futures.values()], with_results=True,
+                                                    raise_errors=False):
                     index = futures[future.key][0]
                     if future.status == "finished":
-                        status, value, arrays, message, address = future.result()
-                        attempts = 1 + client.run_on_scheduler(_suspicious, [future.key]).get(future.key, 0)
+                        status, value, arrays, message, address, attempts = outcome
+                        if status == "lost":
+                            status, message = "failed", self._lost(index, attempts, "")
                         on_result(RunResult(index, status, value=value, arrays=arrays, message=message,
                                             attempts=attempts, worker=self._worker_id(address)))
                     else:
-                        exc = future.exception()
-                        lost = isinstance(exc, KilledWorker)
-                        message = (f"WorkerDied: the Dask worker was lost while running job {index}, on each of "
-                                   f"{MAX_ATTEMPTS} attempts ({failure_text(exc)})" if lost else failure_text(exc))
-                        on_result(RunResult(index, "failed", message=message,
-                                            attempts=MAX_ATTEMPTS if lost else 1))
+                        exc = outcome if isinstance(outcome, BaseException) else future.exception()
+                        attempts = client.run_on_scheduler(_FORGET_STARTS, [future.key]).get(future.key, 0)
+                        message = (self._lost(index, attempts, f" ({failure_text(exc)})")
+                                   if isinstance(exc, KilledWorker) else failure_text(exc))
+                        on_result(RunResult(index, "failed", message=message, attempts=attempts))
                     future.release()
+                client.run_on_scheduler(_FORGET_STARTS, list(futures))
         except BaseException:
             with interrupts.interruptible(deferred=True):
                 try:

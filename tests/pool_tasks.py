@@ -16,6 +16,8 @@ def echo(job, cache):
     raises ValueError for a job with ``"raise"``."""
     if job.get("raise"):
         raise ValueError(f"bad job x = {job['x']}")
+    if job.get("objects"):
+        return {"x": job["x"]}, {"y": np.array([object()])}
     return {"x": job["x"], "pid": os.getpid(), "tmp": tempfile.gettempdir()}, {"y": job["x"] * np.arange(3.0)}
 
 

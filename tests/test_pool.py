@@ -134,13 +134,14 @@ def test_local_pool_gives_the_rows_of_simulate_inline(arm_jobs, workers, scratch
 
 
 def test_a_task_exception_is_a_failed_row_and_the_worker_lives_on(scratch):
-    jobs = [{"x": 1.0}, {"x": 2.0, "raise": True}, {"x": 3.0}, {"x": 4.0}, {"x": 5.0, "raise": True}]
+    jobs = [{"x": 1.0}, {"x": 2.0, "raise": True}, {"x": 3.0}, {"x": 4.0}, {"x": 5.0, "objects": True}]
     with LocalPool(workers=1, task="pool_tasks:echo") as pool:
         got = run_all(pool, jobs)
         assert len(list(scratch.iterdir())) == 1  # the pool's one folder
     assert list(scratch.iterdir()) == []
     assert [got[i].status for i in range(5)] == ["done", "failed", "done", "done", "failed"]
     assert got[1].message == "ValueError: bad job x = 2.0" and got[1].value is None
+    assert got[4].message == "TypeError: array 'y' has dtype object; expected numbers or strings"
     assert len({got[i].value["pid"] for i in (0, 2, 3)}) == 1  # one worker throughout
     for i in (0, 2, 3):
         np.testing.assert_array_equal(got[i].arrays["y"], jobs[i]["x"] * np.arange(3.0))

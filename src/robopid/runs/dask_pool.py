@@ -32,7 +32,7 @@ from distributed.scheduler import KilledWorker
 from robopid import interrupts
 
 from .executors import SINGLE_THREAD_ENV
-from .pool import DEFAULT_TASK, MAX_ATTEMPTS, PoolError, RunResult, failure_text, load_task, load_task_spec_shape
+from .pool import DEFAULT_TASK, MAX_ATTEMPTS, PoolError, RunResult, failure_text, load_task, check_task_spec
 
 __all__ = ["DaskPool", "InstanceCachePlugin"]
 
@@ -58,42 +58,62 @@ def _worker_cache():  # runs on a Dask worker
 
 
 def _start_counters():
-    """``(note_start(key), forget_starts(keys))`` to run on the scheduler (made here, so that
-    they travel by value)."""
+    """``(note_start(key), note_end(key), forget(keys))`` to run on the scheduler (made here, so
+    that they travel by value). Per job: how often it started and how often it ended (returned);
+    a start without an end is a worker lost under the job. A job whose result was lost with its
+    worker after it ended is computed again by Dask: that is not held against it."""
 
     def note_start(key, dask_scheduler=None):
-        starts = dask_scheduler.__dict__.setdefault("robopid_job_starts", {})
-        starts[key] = starts.get(key, 0) + 1
-        return starts[key]
+        counts = dask_scheduler.__dict__.setdefault("robopid_job_starts", {}).setdefault(key, [0, 0])
+        lost = counts[0] - counts[1]
+        counts[0] += 1
+        return lost + 1  # this attempt
 
-    def forget_starts(keys, dask_scheduler=None):
+    def note_end(key, dask_scheduler=None):
+        counts = dask_scheduler.__dict__.setdefault("robopid_job_starts", {}).setdefault(key, [0, 0])
+        counts[1] += 1
+
+    def forget(keys, dask_scheduler=None):
         starts = dask_scheduler.__dict__.get("robopid_job_starts", {})
-        return {key: starts.pop(key, 0) for key in keys}
+        return {key: (lambda c: c[0] - c[1])(starts.pop(key, [0, 0])) for key in keys}  # workers lost
 
-    return note_start, forget_starts
+    return note_start, note_end, forget
 
 
-_NOTE_START, _FORGET_STARTS = _start_counters()
+_NOTE_START, _NOTE_END, _FORGET_STARTS = _start_counters()
 
 
 def _run_job(task_spec: str, job: Mapping):  # runs on a Dask worker
     """``(status, value, arrays, message, worker address, attempt)`` of one job; status "lost"
     when its workers were lost under it MAX_ATTEMPTS times already (it is not run again)."""
-    import numpy as np
     from distributed import get_client
 
     worker, cache = _worker_cache()
-    attempt = get_client().run_on_scheduler(_NOTE_START, worker.get_current_task())
+    client, key = get_client(), worker.get_current_task()
+    attempt = client.run_on_scheduler(_NOTE_START, key)
     if attempt > MAX_ATTEMPTS:
+        client.run_on_scheduler(_NOTE_END, key)
         return "lost", None, None, "", worker.address, attempt - 1
+    try:
+        return _run_task(task_spec, job, cache, worker.address, attempt)
+    finally:
+        client.run_on_scheduler(_NOTE_END, key)
+
+
+def _run_task(task_spec, job, cache, address, attempt):  # runs on a Dask worker
+    import numpy as np
+
     try:
         value, arrays = load_task(task_spec)(job, cache)
         value = json.loads(json.dumps(value))  # JSON data only, as in the local pool
         if arrays is not None:
             arrays = {str(k): np.asarray(v) for k, v in arrays.items()}
-        return "done", value, arrays, "", worker.address, attempt
+            for name, array in arrays.items():
+                if array.dtype.hasobject:  # as in the local pool: numbers and strings only
+                    raise TypeError(f"array {name!r} has dtype object; expected numbers or strings")
+        return "done", value, arrays, "", address, attempt
     except Exception as exc:  # noqa: BLE001 - the job's failure; the worker lives on
-        return "failed", None, None, failure_text(exc), worker.address, attempt
+        return "failed", None, None, failure_text(exc), address, attempt
 
 
 def _path_preload() -> str:
@@ -162,7 +182,7 @@ class DaskPool:
                  stop_timeout_s: float = 10.0):
         if not isinstance(workers, int) or workers < 1:
             raise PoolError(f"workers = {workers!r}; expected an integer >= 1")
-        load_task_spec_shape(task)
+        check_task_spec(task)
         self.workers = workers
         self.task = task
         self.scheduler_address = scheduler_address

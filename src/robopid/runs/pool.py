@@ -38,7 +38,7 @@ from robopid.errors import RobopidError
 
 from .executors import SINGLE_THREAD_ENV, _die_with_parent
 
-__all__ = ["RunResult", "PoolError", "LocalPool", "make_pool", "simulate_job", "load_task", "MAX_ATTEMPTS"]
+__all__ = ["RunResult", "PoolError", "LocalPool", "make_pool", "simulate_job", "load_task", "check_task_spec", "MAX_ATTEMPTS"]
 
 #: Attempts of a job whose worker dies under it (a crash, SIGKILL): the first and one retry.
 MAX_ATTEMPTS = 2
@@ -57,7 +57,8 @@ class RunResult:
     ``index``: the job's position in ``run(jobs)``; ``status``: "done" or "failed";
     ``value``: the task's JSON value (done) or None; ``arrays``: the task's arrays or None;
     ``message``: the failure (``"ExcType: message"``) or ""; ``attempts``: number of times the job
-    was started (2 when its first worker died); ``worker``: id of the worker that ended it.
+    was started (2 when its first worker died); ``worker``: id of the worker that ended it (-1 when
+    none is known: a job that is not JSON data, a Dask job ended by the scheduler).
     """
 
     index: int
@@ -69,11 +70,17 @@ class RunResult:
     worker: int = -1
 
 
+def check_task_spec(task: str) -> None:
+    """Refuse a task that is not ``"module:function"`` before any process starts."""
+    module_name, sep, name = str(task).partition(":")
+    if not isinstance(task, str) or not sep or not module_name or not name:
+        raise PoolError(f"task {task!r}: expected 'module:function'")
+
+
 def load_task(spec: str) -> Callable:
     """The function named by ``"module:function"`` (raises PoolError naming what is wrong)."""
-    module_name, sep, name = str(spec).partition(":")
-    if not sep or not module_name or not name:
-        raise PoolError(f"task {spec!r}: expected 'module:function'")
+    check_task_spec(spec)
+    module_name, _, name = spec.partition(":")
     try:
         module = importlib.import_module(module_name)
     except Exception as exc:  # noqa: BLE001 - reported as one line
@@ -145,9 +152,13 @@ def _worker_main(task_spec: str, protocol_fd: int) -> int:  # pragma: no cover -
                 value, arrays = task(request["job"], cache)
                 message["value"] = json.loads(json.dumps(value))  # refused here if not JSON data
                 if arrays is not None:
+                    plain = {str(k): np.asarray(v) for k, v in arrays.items()}
+                    for key, array in plain.items():
+                        if array.dtype.hasobject:  # would need a pickle to travel
+                            raise TypeError(f"array {key!r} has dtype object; expected numbers or strings")
                     path = os.path.join(tmp, f"result-{index}-{attempt}.npz")
                     with open(path, "wb") as fh:
-                        np.savez(fh, **{str(k): np.asarray(v) for k, v in arrays.items()})
+                        np.savez(fh, **plain)
                     message["arrays"] = path
             except Exception as exc:  # noqa: BLE001 - the job's failure; the worker lives on
                 message = {"index": index, "status": "failed", "message": failure_text(exc)}
@@ -252,7 +263,7 @@ class LocalPool:
     def __init__(self, workers: int = 1, task: str = DEFAULT_TASK, stop_timeout_s: float = 10.0):
         if not isinstance(workers, int) or workers < 1:
             raise PoolError(f"workers = {workers!r}; expected an integer >= 1")
-        load_task_spec_shape(task)
+        check_task_spec(task)
         self.workers = workers
         self.task = task
         self.stop_timeout_s = float(stop_timeout_s)
@@ -328,12 +339,12 @@ class LocalPool:
                 else:
                     worker.proc.kill()
                 worker.proc.wait()
+            worker.reader.join(timeout=self.stop_timeout_s)  # it reads to the end of output, then ends
             for pipe in (worker.proc.stdin, worker.proc.stdout):
                 try:
                     pipe.close()
                 except OSError:
                     pass
-            worker.reader.join(timeout=self.stop_timeout_s)
         self._events = queue.Queue()  # what the ended workers said is not for the next run
 
     # -- running jobs
@@ -416,13 +427,6 @@ class LocalPool:
             else:
                 on_result(RunResult(index, "failed", message=str(message.get("message", "")),
                                     attempts=attempts[index], worker=worker.id))
-
-
-def load_task_spec_shape(task: str) -> None:
-    """Refuse a task that is not ``"module:function"`` before any process starts."""
-    module_name, sep, name = str(task).partition(":")
-    if not isinstance(task, str) or not sep or not module_name or not name:
-        raise PoolError(f"task {task!r}: expected 'module:function'")
 
 
 def make_pool(executor: str, workers: int, task: str = DEFAULT_TASK, scheduler_address: str | None = None):

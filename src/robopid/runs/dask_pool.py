@@ -32,7 +32,15 @@ from distributed.scheduler import KilledWorker
 from robopid import interrupts
 
 from .executors import SINGLE_THREAD_ENV
-from .pool import DEFAULT_TASK, MAX_ATTEMPTS, PoolError, RunResult, failure_text, load_task, check_task_spec
+from .pool import (
+    DEFAULT_TASK,
+    MAX_ATTEMPTS,
+    PoolError,
+    RunResult,
+    check_task_spec,
+    failure_text,
+    load_task,
+)
 
 __all__ = ["DaskPool", "InstanceCachePlugin"]
 
@@ -75,7 +83,11 @@ def _start_counters():
 
     def forget(keys, dask_scheduler=None):
         starts = dask_scheduler.__dict__.get("robopid_job_starts", {})
-        return {key: (lambda c: c[0] - c[1])(starts.pop(key, [0, 0])) for key in keys}  # workers lost
+        lost = {}
+        for key in keys:
+            started, ended = starts.pop(key, (0, 0))
+            lost[key] = started - ended  # workers lost under the job
+        return lost
 
     return note_start, note_end, forget
 

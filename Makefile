@@ -24,7 +24,10 @@ demo: $(STAMP)
 	$(VENV)/bin/robopid run scenarios/paper_fig5.toml --out $(RESULTS)/paper_fig5
 	$(VENV)/bin/robopid run scenarios/paper_fig6.toml --out $(RESULTS)/paper_fig6
 	$(VENV)/bin/robopid run scenarios/swap_plants.toml --out $(RESULTS)/swap_plants
+	$(VENV)/bin/robopid campaign campaigns/lambda_mass_map.toml --out $(RESULTS)/lambda_mass_map
+	$(VENV)/bin/robopid campaign campaigns/mass_monte_carlo.toml --out $(RESULTS)/mass_monte_carlo
 	@echo "figures and tables: $(RESULTS)/paper_fig5/, $(RESULTS)/paper_fig6/, $(RESULTS)/swap_plants/ (summary.md, *.png, results.csv)"
+	@echo "robustness maps: $(RESULTS)/lambda_mass_map/, $(RESULTS)/mass_monte_carlo/ (summary.md, *.png, runs.csv)"
 
 test: $(STAMP)
 	$(PY) -m pytest -q

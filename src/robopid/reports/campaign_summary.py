@@ -73,13 +73,14 @@ def _monte_carlo(rows, axis_names) -> list[str]:
     groups: dict = {}
     for row in rows:
         groups.setdefault(grid_point_label(row, axis_names), []).append(row)
-    lines = ["| grid point | metric | P50 | P95 | P99 | max |", "|---|---|---|---|---|---|"]
+    lines = ["Over the finished runs of each grid point; a run without a value (a joint that did not settle) "
+             "counts as ∞.", "", "| grid point | metric | P50 | P95 | P99 | max |", "|---|---|---|---|---|---|"]
     for group, cell in groups.items():
         for key, (label, unit) in MAP_METRICS.items():
-            values = [float(r[key]) for r in cell if r.get("status") == "done" and r.get(key) is not None]
+            values = [None if r.get(key) is None else float(r[key]) for r in cell if r.get("status") == "done"]
             pc = percentiles(values)
-            lines.append(f"| {group} | {label} ({unit}) | {_g(pc[50])} | {_g(pc[95])} | {_g(pc[99])} | "
-                         f"{_g(max(values) if values else None)} |")
+            worst = max((math.inf if v is None else v for v in values), default=None)
+            lines.append(f"| {group} | {label} ({unit}) | {_g(pc[50])} | {_g(pc[95])} | {_g(pc[99])} | {_g(worst)} |")
     lines += ["", "| grid point | unstable or diverged | fraction | 95 % interval (Wilson) |", "|---|---|---|---|"]
     for group, cell in groups.items():
         k, n, fraction, (low, high) = unstable_fraction(cell)

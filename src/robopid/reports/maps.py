@@ -69,9 +69,12 @@ def cell_grid(rows: Sequence[Mapping], x_name: str, x_values, y_name: str, y_val
 
 
 def percentiles(values: Sequence[float], q=(50, 95, 99)) -> dict:
-    """{q: value} of the finite ``values`` (NaN when there are none)."""
-    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
-    return {p: (float(np.percentile(v, p)) if len(v) else float("nan")) for p in q}
+    """{q: value} of ``values`` (None counts as +inf: a run without a value, e.g. one that did not
+    settle, is worse than any; NaN when there are none). No interpolation (the inverted CDF), so
+    a percentile is one of the values."""
+    v = np.asarray([math.inf if x is None else float(x) for x in values], dtype=float)
+    v = v[~np.isnan(v)]
+    return {p: (float(np.percentile(v, p, method="inverted_cdf")) if len(v) else float("nan")) for p in q}
 
 
 def unstable_fraction(rows: Sequence[Mapping], confidence: float = 0.95) -> tuple:
@@ -103,6 +106,23 @@ def _edges(values, geometric: bool) -> np.ndarray:
         return np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
     mid = (v[1:] + v[:-1]) / 2
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def _colour_scale(values, limit):
+    """(norm, colourbar extend) of a map: with a limit, colours span up to 4 × the limit (the
+    cells beyond take the top colour) so that the region near the limit stays readable; without
+    one, a log scale when the values span more than a factor 30."""
+    from matplotlib.colors import LogNorm, Normalize
+
+    finite = np.ma.compressed(values)
+    if not len(finite):
+        return None, "neither"
+    low, high = float(finite.min()), float(finite.max())
+    if limit is not None and limit > 0 and high > 4 * limit:
+        return Normalize(vmin=min(low, 0.0), vmax=4 * limit), "max"
+    if limit is None and low > 0 and high / low > 30:
+        return LogNorm(vmin=low, vmax=high), "neither"
+    return None, "neither"
 
 
 def _scale(axis, set_scale, geometric: bool, values) -> None:
@@ -149,8 +169,9 @@ def plot_maps(rows, x_axis, y_axis, out_png, *, units, limits: Mapping[str, floa
         import matplotlib as mpl
 
         cmap = mpl.colormaps["viridis"].with_extremes(bad="#d9d9d9")
-        mesh = ax.pcolormesh(xe, ye, shown, cmap=cmap, shading="flat")
-        fig.colorbar(mesh, ax=ax, label=f"{label} ({unit}), worst of the cell")
+        norm, extend = _colour_scale(shown, limits.get(key))
+        mesh = ax.pcolormesh(xe, ye, shown, cmap=cmap, shading="flat", norm=norm)
+        fig.colorbar(mesh, ax=ax, label=f"{label} ({unit}), worst of the cell", extend=extend)
         _hatch(ax, xe, ye, np.isinf(worst), "..", "#555555")  # finished runs with no value (not settled)
         if grid["unstable"].any():
             _hatch(ax, xe, ye, grid["unstable"], "xx", "black")
@@ -235,22 +256,32 @@ def plot_histograms(groups: Mapping[str, Sequence[Mapping]], out_png, *, title: 
     axes = fig.subplots(2, 2)
     colours = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
     for ax, (key, (label, unit)) in zip(axes.flat, MAP_METRICS.items()):
-        for colour, (group, rows) in zip(colours, groups.items()):
-            values = [_value(r, key) for r in rows if r.get("status") == "done"]
-            values = [v for v in values if math.isfinite(v)]
-            if not values:
-                continue
-            ax.hist(values, bins=30, alpha=0.45, color=colour, label=group)
+        per_group = {group: [None if r.get(key) is None else float(r[key]) for r in rows if r.get("status") == "done"]
+                     for group, rows in groups.items()}
+        finite = np.asarray([v for vs in per_group.values() for v in vs if v is not None and math.isfinite(v)])
+        if not len(finite):
+            continue
+        low, high = float(finite.min()), float(finite.max())
+        logarithmic = low > 0 and high / low > 30
+        bins = (np.geomspace(low, high, 41) if logarithmic else np.histogram_bin_edges(finite, bins=40))
+        for colour, (group, values) in zip(colours, per_group.items()):
+            shown = [v for v in values if v is not None and math.isfinite(v)]
+            missing = len(values) - len(shown)
+            name = group + (f" ({missing} without a value)" if missing else "")
+            if shown:
+                ax.hist(shown, bins=bins, alpha=0.45, color=colour, label=name)
             pc = percentiles(values)
             for p, style in zip((50, 95, 99), ("-", "--", ":")):
-                ax.axvline(pc[p], color=colour, linestyle=style, linewidth=1.2)
+                if math.isfinite(pc[p]):
+                    ax.axvline(pc[p], color=colour, linestyle=style, linewidth=1.2)
+        if logarithmic:
+            ax.set_xscale("log")
+        ax.legend(fontsize=7, loc="upper right")
         ax.set_xlabel(f"{label} ({unit})")
         ax.set_ylabel("runs")
         ax.grid(True, alpha=0.3)
-    handles, labels = axes.flat[0].get_legend_handles_labels()
-    if handles:
-        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4))
-    fig.suptitle(title + "\nvertical lines: P50 (solid), P95 (dashed), P99 (dotted)", fontsize=9)
+    fig.suptitle(title + "\nvertical lines: P50 (solid), P95 (dashed), P99 (dotted); a run without a value "
+                 "(not settled) counts as the worst in the percentiles", fontsize=9)
     fig.savefig(out_png, dpi=dpi)
     return Path(out_png)
 

@@ -319,3 +319,41 @@ def test_a_table_cut_short_by_a_crash_keeps_its_complete_rows(tmp_path):
         fh.write("3,run 3,0.3")  # a crash in the middle of a line
     rows = RunTable(tmp_path, ["index", "label", "x", "status", "message"]).read_previous()
     assert sorted(rows) == [0, 1, 2] and rows[2]["x"] == 0.1 * 2 and rows[1]["label"] == "run 1"
+
+
+def test_a_lambda_by_step_map_flags_the_runs_the_analysis_says_are_unstable(neuroarm3_fmus, tmp_path):
+    from robopid.control.analysis import max_sensitivity
+    from robopid.control.tuning import lambda_tuning
+
+    body = ('[[axes]]\nparameter = "controller.lambda"\nvalues = [0.02, 0.1]\n'
+            '[[axes]]\nparameter = "experiment.step"\nvalues = [0.001, 0.005, 0.02]\n[traces]\nkeep_worst = 0\n')
+    path = write_campaign(tmp_path, neuroarm3_fmus, body, stop=0.4, step=0.005, disturbance=0.3)
+    report = run_campaign(path, tmp_path / "out", workers=2, progress=False)
+    rows = table_rows(report.table)
+    assert len(rows) == 6
+    for row in rows:
+        lam, h = float(row["controller.lambda"]), float(row["experiment.step"])
+        ms = max_sensitivity(lambda_tuning(lam), h)
+        assert (row["unstable"] == "true") == (not math.isfinite(ms)) and float(row["ms_sampled"]) == ms
+        assert float(row["step_s"]) == h and float(row["lambda_s"]) == lam
+    assert any(r["unstable"] == "true" for r in rows)  # λ = 0.02 s at h = 0.02 s: Ms = ∞
+    assert report.exit_code == 3 and (tmp_path / "out" / "maps.png").is_file()
+    assert "unstable by the sampled-loop analysis: **" in report.summary_md.read_text()
+
+
+def test_a_map_cell_holds_the_worst_of_its_runs():
+    from robopid.reports.maps import cell_grid, percentiles, unstable_fraction
+
+    rows = [{"x": 1.0, "y": 2.0, "v": 3.0, "status": "done"}, {"x": 1.0, "y": 2.0, "v": 5.0, "status": "done"},
+            {"x": 2.0, "y": 2.0, "v": None, "status": "done"},  # no value (not settled): worst of all
+            {"x": 2.0, "y": 3.0, "v": 1.0, "status": "diverged", "unstable": True}]
+    grid = cell_grid(rows, "x", [1.0, 2.0], "y", [2.0, 3.0], "v")
+    assert grid["worst"][0, 0] == 5.0 and math.isinf(grid["worst"][0, 1]) and math.isnan(grid["worst"][1, 1])
+    assert grid["unstable"].tolist() == [[False, False], [False, True]] and grid["count"].tolist() == [[2, 1], [0, 1]]
+    assert percentiles([1.0, 2.0, 3.0, None], (50, 99)) == {50: 2.0, 99: math.inf}
+    k, n, fraction, (low, high) = unstable_fraction(rows)
+    assert (k, n) == (1, 4) and fraction == 0.25 and low < 0.25 < high
+    from scipy.stats import binomtest
+
+    ci = binomtest(1, 4).proportion_ci(method="wilson")
+    assert (low, high) == (ci.low, ci.high)

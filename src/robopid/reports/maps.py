@@ -137,6 +137,29 @@ def _scale(axis, set_scale, geometric: bool, values) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
+def _boundary(ax, x_edges, y_edges, mask) -> None:
+    """Draw, along the cell edges, the boundary between the cells of ``mask`` and the others
+    (and the border of the map where a masked cell touches it)."""
+    rows, cols = mask.shape
+    segments = []
+    for i in range(rows):
+        for j in range(cols):
+            if not mask[i, j]:
+                continue
+            if j == 0 or not mask[i, j - 1]:
+                segments.append([(x_edges[j], y_edges[i]), (x_edges[j], y_edges[i + 1])])
+            if j == cols - 1 or not mask[i, j + 1]:
+                segments.append([(x_edges[j + 1], y_edges[i]), (x_edges[j + 1], y_edges[i + 1])])
+            if i == 0 or not mask[i - 1, j]:
+                segments.append([(x_edges[j], y_edges[i]), (x_edges[j + 1], y_edges[i])])
+            if i == rows - 1 or not mask[i + 1, j]:
+                segments.append([(x_edges[j], y_edges[i + 1]), (x_edges[j + 1], y_edges[i + 1])])
+    if segments:
+        from matplotlib.collections import LineCollection
+
+        ax.add_collection(LineCollection(segments, colors="black", linewidths=2.0))
+
+
 def _hatch(ax, x_edges, y_edges, mask, pattern: str, colour: str) -> None:
     """Hatch the cells (i, j) of ``mask`` (shape (len(y_edges)-1, len(x_edges)-1))."""
     from matplotlib.patches import Rectangle
@@ -175,8 +198,7 @@ def plot_maps(rows, x_axis, y_axis, out_png, *, units, limits: Mapping[str, floa
         _hatch(ax, xe, ye, np.isinf(worst), "..", "#555555")  # finished runs with no value (not settled)
         if grid["unstable"].any():
             _hatch(ax, xe, ye, grid["unstable"], "xx", "black")
-            if len(xc) > 1 and len(yc) > 1 and not grid["unstable"].all():
-                ax.contour(xc, yc, grid["unstable"].astype(float), levels=[0.5], colors="black", linewidths=2.0)
+            _boundary(ax, xe, ye, grid["unstable"])
         limit = limits.get(key)
         if limit is not None and len(xc) > 1 and len(yc) > 1 and np.isfinite(worst).any():
             z = np.where(np.isinf(worst), max(np.nanmax(np.where(np.isfinite(worst), worst, np.nan)), limit) * 2 + 1,
@@ -203,7 +225,9 @@ def plot_maps(rows, x_axis, y_axis, out_png, *, units, limits: Mapping[str, floa
              "dotted: not settled", "grey: no finished run", "white dashed: the campaign's limit"]
     if ms_grid is not None:
         notes.append("red: Ms(λ, h) of the sampled loop (analysis)")
-    fig.suptitle(title + "\n" + "; ".join(notes), fontsize=9)
+    import textwrap
+
+    fig.suptitle(title + "\n" + textwrap.fill("; ".join(notes), 150), fontsize=9)
     fig.savefig(out_png, dpi=dpi)
     return Path(out_png)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,8 +13,6 @@ import pytest
 # pythonfmu embedded there (without the binaries).  Importing the installed pythonfmu first keeps
 # that copy from shadowing it, so FMUs built in-process later in the session still get binaries.
 import pythonfmu.builder  # noqa: E402,F401
-
-FMUS_SRC = Path(__file__).parent / "fmus_src"
 
 _SESSION_TMP = []
 
@@ -42,24 +41,34 @@ def pytest_unconfigure(config):
 
 @pytest.fixture(scope="session")
 def test_fmu_dir(tmp_path_factory) -> Path:
-    """Directory with the master's small test FMUs, built once per session with ``pythonfmu build``.
+    """Directory with the master's small test FMUs (``tests/fmus_src``, `toy_fmus.build_fmus_src`),
+    built once per session with ``pythonfmu build``: ``<Name>.fmu`` for each ``<Name>.py``."""
+    from toy_fmus import build_fmus_src
 
-    Every ``tests/fmus_src/<Name>.py`` whose name starts with an upper-case letter is one FMU
-    (``<Name>.fmu``); the lower-case ``*.py`` files there are helpers shipped with each of them.
-    """
-    out = tmp_path_factory.mktemp("test_fmus")
-    helpers = sorted(str(p) for p in FMUS_SRC.glob("*.py") if p.name[0].islower())
-    for script in sorted(FMUS_SRC.glob("*.py")):
-        if not script.name[0].isupper():
-            continue
-        result = subprocess.run(
-            [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(out), *helpers],
-            capture_output=True,
-            text=True,
-        )
-        if result.returncode != 0 or not (out / f"{script.stem}.fmu").is_file():
-            pytest.fail(f"pythonfmu build of {script.name} failed:\n{result.stdout}\n{result.stderr}")
-    return out
+    try:
+        return build_fmus_src(tmp_path_factory.mktemp("test_fmus"))
+    except RuntimeError as exc:
+        pytest.fail(str(exc))
+
+
+@pytest.fixture(scope="session")
+def toy(tmp_path_factory) -> Path:
+    """Folder with ``RelPlant.fmu`` (`toy_fmus.RELIABILITY_PLANT`) and ``RelController.fmu`` (the PD
+    toy controller), built once per session (tests/test_reliability_scenario.py, tests/test_runs.py)."""
+    pytest.importorskip("pythonfmu")
+    from toy_fmus import RELIABILITY_PLANT, build_toy_pair
+
+    return build_toy_pair(tmp_path_factory.mktemp("rel_toy"), ("RelPlant", RELIABILITY_PLANT), "RelController")
+
+
+@pytest.fixture(scope="session")
+def toy_fmus(tmp_path_factory) -> Path:
+    """Folder with ``ToyPlant.fmu`` (`toy_fmus.SCENARIO_PLANT`) and ``ToyController.fmu``, built once
+    per session (tests/test_scenario.py)."""
+    pytest.importorskip("pythonfmu")
+    from toy_fmus import SCENARIO_PLANT, build_toy_pair
+
+    return build_toy_pair(tmp_path_factory.mktemp("toy"), ("ToyPlant", SCENARIO_PLANT), "ToyController")
 
 
 @pytest.fixture(scope="session")
@@ -110,7 +119,8 @@ def simulate_isolated(tmp_path_factory):
     """
     import pickle
 
-    src = str(Path(__file__).resolve().parents[1] / "src")
+    from child import run_python
+
     counter = [0]
 
     def run(system, experiment, **kwargs):
@@ -118,8 +128,7 @@ def simulate_isolated(tmp_path_factory):
         work = tmp_path_factory.mktemp(f"sim{counter[0]}")
         job, result = work / "job.pickle", work / "result.pickle"
         job.write_bytes(pickle.dumps((system, experiment, kwargs)))
-        proc = subprocess.run([sys.executable, "-c", f"import sys; sys.path.insert(0, {src!r})\n" + _SIMULATE_CHILD,
-                               str(job), str(result)], capture_output=True, text=True, timeout=900)
+        proc = run_python(_SIMULATE_CHILD, job, result, timeout=900)
         if not result.is_file():
             pytest.fail(f"simulation child exited with code {proc.returncode} without a result:\n"
                         f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
@@ -129,3 +138,56 @@ def simulate_isolated(tmp_path_factory):
         raise IsolatedRunError(*outcome[1:])
 
     return run
+
+
+def _second_interpreter() -> str:
+    """An interpreter other than the one running the tests where the machine has one (a
+    distribution's python3 besides ours), else ours (the venv is still a separate installation)."""
+    import os
+
+    mine = os.path.realpath(sys.base_prefix)
+    for candidate in ("/usr/bin/python3", "/usr/local/bin/python3"):
+        if not os.path.exists(candidate):
+            continue
+        proc = subprocess.run([candidate, "-c", "import sys, venv; print(sys.base_prefix, sys.version_info[:2])"],
+                              capture_output=True, text=True)
+        if proc.returncode == 0 and os.path.realpath(proc.stdout.split()[0]) != mine \
+                and "(3, 1" in proc.stdout:
+            return candidate
+    return os.path.join(sys.base_prefix, "bin", "python3")
+
+
+@pytest.fixture(scope="session")
+def fresh_venv(tmp_path_factory):
+    """``f() -> Path``: the python of ONE virtualenv per session without robopid and without numba
+    (made with a second interpreter where the machine has one, else with ours), holding only fmpy
+    and pythonfmu (and their dependencies, numpy among them).
+
+    For tests/test_fmu_deploy.py and tests/test_foreign_hosts.py, which both install the FMUs'
+    requirements into it: each call first uninstalls numba again, so every caller starts from
+    "numba is missing" (both tests assert that state before they install).
+    """
+    from child import clean_env, run_process
+
+    env = clean_env(pythonpath=False)
+    venv = tmp_path_factory.mktemp("fresh-venv") / "venv"
+    interpreters = list(dict.fromkeys([_second_interpreter(), os.path.join(sys.base_prefix, "bin", "python3")]))
+    problems = []
+    for interpreter in interpreters:
+        made = run_process([interpreter, "-m", "venv", "--clear", str(venv)], env=env, timeout=300)
+        if made.returncode == 0:
+            break
+        problems.append(f"{interpreter}: {made.stderr.strip()[-300:]}")
+    else:
+        pytest.skip(f"no interpreter can make a virtualenv here: {'; '.join(problems)}")
+    python = venv / "bin" / "python"
+    pip = [python, "-m", "pip", "--disable-pip-version-check"]
+    installed = run_process([*pip, "install", "--quiet", "fmpy", "pythonfmu"], env=env, timeout=900)
+    assert installed.returncode == 0, installed.stderr[-3000:]
+
+    def get() -> Path:
+        dropped = run_process([*pip, "uninstall", "--quiet", "--yes", "numba"], env=env, timeout=300)
+        assert dropped.returncode == 0, dropped.stderr[-3000:]  # pip: "skipping" when not installed
+        return python
+
+    return get

@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from fractions import Fraction
-import subprocess
 import sys
 from pathlib import Path
 
 import control
 import numpy as np
 import pytest
+
+from child import clean_env, run_process
 
 from robopid.cli import COMMANDS, main
 
@@ -155,18 +155,14 @@ def test_no_command(capsys):
 
 
 def test_subprocess(tmp_path):
-    env = dict(os.environ, PYTHONPATH=str(SRC))
-    ok = subprocess.run(
-        [sys.executable, "-m", "robopid.cli", "tune", "--lambda", "0.1", "--json"],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120,
-    )
+    env = clean_env({"PYTHONPATH": str(SRC)})
+    ok = run_process([sys.executable, "-m", "robopid.cli", "tune", "--lambda", "0.1", "--json"], env=env, cwd=tmp_path,
+                     timeout=120)
     assert ok.returncode == 0, ok.stderr
     data = json.loads(ok.stdout)
     assert (data["kd"], data["kp"], data["ki"], data["Tf"]) == pytest.approx((15.0, 100.0, 250.0, 0.025), rel=1e-13)
-    bad = subprocess.run(
-        [sys.executable, "-m", "robopid.cli", "tune", "--lambda", "0"],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120,
-    )
+    bad = run_process([sys.executable, "-m", "robopid.cli", "tune", "--lambda", "0"], env=env, cwd=tmp_path,
+                      timeout=120)
     assert bad.returncode == 2 and bad.stdout == ""
     assert len(bad.stderr.strip().splitlines()) == 1 and "--lambda" in bad.stderr
 

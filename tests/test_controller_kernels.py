@@ -439,18 +439,18 @@ def test_cache_is_dropped_when_the_dynamics_kernels_change(tmp_path):
     """The kernels compile robopid.dynamics.kernels into themselves; numba alone would keep a stale
     cache after an edit of that file. The guard stores its source hash and flushes on a mismatch."""
     import hashlib
-    import subprocess
-    import sys
     from pathlib import Path
+
+    from child import clean_env, run_python
 
     pytest.importorskip("numba")
     src = Path(kernels.__file__).resolve().parents[2]
     code = ("import robopid.control.kernels as k, sys; "
             "print('PATH=' + k.output._cache.cache_path)")
-    env = {**__import__("os").environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(src)}
+    env = clean_env({"NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(src)})
 
     def run():
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+        proc = run_python(code, env=env, timeout=300)
         assert proc.returncode == 0, proc.stderr
         return Path(proc.stdout.split("PATH=")[1].strip())
 

@@ -134,11 +134,10 @@ def test_close_terminates_only_an_initialized_instance(neuroarm3_fmus, exit_firs
     mode (another component failed first) is freed without it, and gets no refused call.
     (One instance per process: pythonfmu 0.7, see tests/test_fmu_built.py.)"""
     import json
-    import subprocess
-    import sys
 
-    proc = subprocess.run([sys.executable, "-c", _CLOSE_CHILD, str(neuroarm3_fmus["plant"]),
-                           "exit" if exit_first else "stay"], capture_output=True, text=True, timeout=300)
+    from child import run_python
+
+    proc = run_python(_CLOSE_CHILD, neuroarm3_fmus["plant"], "exit" if exit_first else "stay", timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1][7:])
     assert result["calls"] == (["terminate"] if exit_first else [])

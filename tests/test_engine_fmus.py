@@ -16,19 +16,17 @@ References, all independent of the engine under test:
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from child import run_case
+
 pytestmark = pytest.mark.fmu
 
 HERE = Path(__file__).resolve().parent
-SRC = HERE.parent / "src"
 Q0 = [0.0, math.pi / 4, 0.0]
 LAMBDA = 0.1
 STOP, STEP, T_DIST = 5.0, 1e-3, 2.0
@@ -73,15 +71,13 @@ def closed_loop(plant, controller, mass_factor=1.0, plant_parameters=None, stop=
 
 def run_loop(*args, **kwargs):
     """:func:`closed_loop` in a fresh Python; arrays back: (time (N,), q (3, N))."""
-    code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
-            f"import test_engine_fmus as m; a, k = json.loads(sys.argv[1]); "
-            f"print('RESULT=' + json.dumps(m.closed_loop(*a, **k)))")
-    proc = subprocess.run([sys.executable, "-c", code, json.dumps([args, kwargs])], capture_output=True,
-                          text=True, timeout=600, cwd=str(HERE))
-    assert proc.returncode == 0, f"closed loop {args} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
-    out = json.loads(line[len("RESULT="):])
+    out = run_case("test_engine_fmus", "closed_loop", args, kwargs)
     return np.array(out["time"]), np.array(out["q"])
+
+
+def _case_closed_loop(args, kwargs):
+    """The child's side of :func:`run_loop` (tests/child.py runs ``_case_<name>``)."""
+    return closed_loop(*args, **kwargs)
 
 
 def analytic_response(time):

@@ -9,18 +9,15 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from child import run_case
+
 pytestmark = pytest.mark.fmu
 
-HERE = Path(__file__).resolve().parent
-SRC = HERE.parent / "src"
 Q0 = [0.0, math.pi / 4, 0.0]
 
 
@@ -31,15 +28,8 @@ def fmus(neuroarm3_fmus):
 
 
 def _run(case: str, *args, timeout=600):
-    """Run ``_case_<case>(*args)`` of this module in a fresh Python; return its JSON result."""
-    code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
-            f"import test_fmu_built as m; "
-            f"print('RESULT=' + json.dumps(m._case_{case}(*json.loads(sys.argv[1]))))")
-    proc = subprocess.run([sys.executable, "-c", code, json.dumps(args)], capture_output=True,
-                          text=True, timeout=timeout, cwd=str(HERE))
-    assert proc.returncode == 0, f"case {case} failed (rc {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
-    return json.loads(line[len("RESULT="):])
+    """``_case_<case>(*args)`` of this module in a fresh Python; its JSON result (tests/child.py)."""
+    return run_case("test_fmu_built", case, *args, timeout=timeout, tail=3000)
 
 
 # -- helpers used inside the subprocesses ----------------------------------------------------

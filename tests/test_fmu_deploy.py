@@ -1,17 +1,17 @@
 """A copied FMU works in a fresh Python environment without robopid, after ``pythonfmu deploy``
-(slow: creates a virtualenv and pip-installs into it; marked ``fmu``)."""
+(slow: pip-installs into the session's fresh virtualenv, tests/conftest.py; marked ``fmu``)."""
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from child import clean_env, run_process
 
 pytestmark = pytest.mark.fmu
 
@@ -47,9 +47,7 @@ print("RESULT=" + json.dumps({"ok": ok, "out": out,
 
 
 def _venv_run(python, fmu, mode="run"):
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
-    proc = subprocess.run([str(python), "-c", SCRIPT, str(fmu), mode], capture_output=True, text=True,
-                          timeout=600, env=env, cwd=str(Path(fmu).parent))
+    proc = run_python_in(python, fmu, mode)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")]
     assert lines, f"no result (rc {proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
     result = json.loads(lines[-1][len("RESULT="):])
@@ -57,19 +55,19 @@ def _venv_run(python, fmu, mode="run"):
     return result
 
 
-def test_copied_fmu_runs_in_a_fresh_venv_after_deploy(tmp_path):
-    from robopid.fmu.builder import build_robot_fmus
+def run_python_in(python, fmu, mode):
+    """SCRIPT with ``python`` (no PYTHONPATH: a foreign venv must not see robopid), cwd the FMU's folder."""
+    return run_process([python, "-c", SCRIPT, fmu, mode], env=clean_env(pythonpath=False), timeout=600,
+                       cwd=str(Path(fmu).parent))
 
-    plant, _ = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=tmp_path / "build")
+
+def test_copied_fmu_runs_in_a_fresh_venv_after_deploy(neuroarm3_fmus, fresh_venv, tmp_path):
+    plant = neuroarm3_fmus["plant"]
     far = tmp_path / "elsewhere"
     far.mkdir()
     fmu = Path(shutil.copy2(plant, far / plant.name))
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
-    python = venv / "bin" / "python"
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    pip = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
-    subprocess.run(pip + ["fmpy", "pythonfmu"], check=True, timeout=900, env=env, capture_output=True)
+    python = fresh_venv()  # fmpy and pythonfmu, no numba, no robopid (tests/conftest.py)
+    env = clean_env(pythonpath=False)
 
     # before deploy: numba is missing -> instantiation fails with a message naming it (no crash)
     before = _venv_run(python, fmu, "probe")
@@ -78,8 +76,7 @@ def test_copied_fmu_runs_in_a_fresh_venv_after_deploy(tmp_path):
     log = before["log"]
     assert "numba" in log and "pythonfmu deploy -f NeuroArm3Plant.fmu" in log, log[-2000:]
 
-    deploy = subprocess.run([str(venv / "bin" / "pythonfmu"), "deploy", "-f", str(fmu)],
-                            capture_output=True, text=True, timeout=1200, env=env)
+    deploy = run_process([python.parent / "pythonfmu", "deploy", "-f", fmu], timeout=1200, env=env)
     assert deploy.returncode == 0, deploy.stderr[-2000:]
 
     after = _venv_run(python, fmu)

@@ -9,11 +9,13 @@ import os
 import shutil
 import stat
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
 import pytest
+
+from child import run_python
+from toy_fmus import FMUS_SRC
 
 from robopid.files import publish_zip, zip_member
 
@@ -78,9 +80,8 @@ print(json.dumps({"fmus": result, "gain_raw": raw, "shim": shim}))
 def test_fmus_built_under_umask_027_are_0640(tmp_path):
     """An FMU built by build_fmu, and a pythonfmu FMU given the status shim (the SSP stimulus FMU's
     path), in a process with umask 027: files and members 0640 (0666 & ~0027)."""
-    proc = subprocess.run([sys.executable, "-c", _BUILD_WITH_UMASK, str(SRC), str(tmp_path),
-                           str(HERE / "fmus_src" / "CosimGain.py"), str(HERE / "fmus_src" / "cosim_test_base.py")],
-                          capture_output=True, text=True, timeout=600)
+    proc = run_python(_BUILD_WITH_UMASK, SRC, tmp_path, FMUS_SRC / "CosimGain.py", FMUS_SRC / "cosim_test_base.py",
+                      timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     data = json.loads(proc.stdout.strip().splitlines()[-1])
     built = data["fmus"]["UmaskController.fmu"]

@@ -15,18 +15,14 @@ controller with it off (the statuses must be the same either way). The example c
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
+from child import run_case
+
 pytestmark = pytest.mark.fmu
 
-HERE = Path(__file__).resolve().parent
-SRC = HERE.parent / "src"
 #: Examples per FMU (keeps the file well under 60 s on the shared machine).
 MAX_EXAMPLES = 300
 OK, DISCARD, ERROR = 0, 2, 3
@@ -184,15 +180,9 @@ def _case_hypothesis(path, kind, max_examples):
     return stats
 
 
-def _run(case, *args, timeout=600):
-    code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
-            f"import test_fmu_hypothesis as m; "
-            f"print('RESULT=' + json.dumps(m._case_{case}(*json.loads(sys.argv[1]))))")
-    proc = subprocess.run([sys.executable, "-c", code, json.dumps(args)], capture_output=True, text=True,
-                          timeout=timeout, cwd=str(HERE))
-    assert proc.returncode == 0, f"case {case} failed (rc {proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
-    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
-    return json.loads(line[len("RESULT="):])
+def _run(case: str, *args, timeout=600):
+    """``_case_<case>(*args)`` of this module in a fresh Python; its JSON result (tests/child.py)."""
+    return run_case("test_fmu_hypothesis", case, *args, timeout=timeout, tail=4000)
 
 
 @pytest.fixture(scope="module")

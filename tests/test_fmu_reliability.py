@@ -22,16 +22,15 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from child import run_case
+
 pytestmark = pytest.mark.fmu
 
-HERE = Path(__file__).resolve().parent
-SRC = HERE.parent / "src"
 NAN, INF = math.nan, math.inf
 #: Instance name with C format directives: a host would crash on it unless every message is escaped.
 HOSTILE_NAME = "arm %s %n %d 100% done"
@@ -331,15 +330,9 @@ def _case_cases(path, cases):
 
 
 # -- test side ----------------------------------------------------------------------------------
-def _run(case, *args, timeout=600):
-    code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
-            f"import test_fmu_reliability as m; "
-            f"print('RESULT=' + json.dumps(m._case_{case}(*json.loads(sys.argv[1]))))")
-    proc = subprocess.run([sys.executable, "-c", code, json.dumps(args)], capture_output=True, text=True,
-                          timeout=timeout, cwd=str(HERE))
-    assert proc.returncode == 0, f"case {case} failed (rc {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
-    return json.loads(line[len("RESULT="):])
+def _run(case: str, *args, timeout=600):
+    """``_case_<case>(*args)`` of this module in a fresh Python; its JSON result (tests/child.py)."""
+    return run_case("test_fmu_reliability", case, *args, timeout=timeout, tail=3000)
 
 
 @pytest.fixture(scope="module")

@@ -225,13 +225,13 @@ def test_controller_bad_mode_is_named(resources):
 
 # -- build_fmus.py errors (no FMU is built) ---------------------------------------------------
 def _build_cli(*args):
-    import subprocess
     import sys
     from pathlib import Path
 
+    from child import run_process
+
     root = Path(__file__).resolve().parent.parent
-    return subprocess.run([sys.executable, str(root / "build_fmus.py"), *args], capture_output=True,
-                          text=True, timeout=120, cwd=str(root))
+    return run_process([sys.executable, root / "build_fmus.py", *args], timeout=120, cwd=str(root))
 
 
 def test_build_cli_names_a_missing_or_bad_urdf(tmp_path):

@@ -16,15 +16,12 @@ when the state was taken.
 
 from __future__ import annotations
 
-import json
-import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
-SRC = HERE.parent / "src"
+from child import run_case
+
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 
 pytestmark = [pytest.mark.fmu,
@@ -192,17 +189,8 @@ def _case_sequence(path, seed, length):
 
 # -- test side ----------------------------------------------------------------------------------
 def _run(case, *args):
-    import os
-
-    code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
-            f"import test_fmu_states as m; "
-            f"print('RESULT=' + json.dumps(m._case_{case}(*json.loads(sys.argv[1]))))")
-    env = {**os.environ, "MALLOC_CHECK_": "3", "MALLOC_PERTURB_": "165"}
-    proc = subprocess.run([sys.executable, "-c", code, json.dumps(args)], capture_output=True, text=True,
-                          timeout=600, cwd=str(HERE), env=env)
-    assert proc.returncode == 0, f"case {case} failed (rc {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
-    return json.loads(line[len("RESULT="):])
+    """``_case_<case>(*args)`` in a fresh Python with glibc's heap checks on (tests/child.py)."""
+    return run_case("test_fmu_states", case, *args, env={"MALLOC_CHECK_": "3", "MALLOC_PERTURB_": "165"})
 
 
 @pytest.fixture(scope="module", params=["plant", "controller"])

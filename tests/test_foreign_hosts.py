@@ -4,8 +4,9 @@
   compiler) started with an empty environment (only PATH and HOME): the status shim starts
   Python itself from the FMU's record, the closed loop follows the analytic response and equals
   our master's run bit for bit.
-* Exit: 100 runs of plant, controller and the SSP's stimuli FMU, half of them exiting without
-  freeing anything: every one exits with status 0.
+* Exit: 40 runs (``$ROBOPID_TEST_EXIT_RUNS``, 100 for the documented figure) of plant,
+  controller and the SSP's stimuli FMU, half of them exiting without freeing anything: every one
+  exits with status 0.
 * Re-instantiation: 50 instantiate-run-free cycles of plant and controller in one C process and
   in one fmpy process equal a fresh process's run; two live instances stay independent.
 * Another Python: ``robopid fmu-env`` points a copy of the FMU at a second installation (a venv
@@ -30,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from child import run_process, run_python
 
 pytestmark = pytest.mark.fmu
 
@@ -149,8 +152,7 @@ def _host(exe: Path, plan: list, work: Path, env: dict | None = None, timeout: f
     work.mkdir(parents=True, exist_ok=True)
     plan_file = work / "plan.txt"
     plan_file.write_text("\n".join(plan) + "\n")
-    proc = subprocess.run([str(exe), str(plan_file)], capture_output=True, text=True, timeout=timeout,
-                          env=EMPTY_ENV if env is None else env, stdin=subprocess.DEVNULL)
+    proc = run_process([exe, plan_file], timeout=timeout, env=EMPTY_ENV if env is None else env)
     return HostRun(proc.returncode, proc.stdout, proc.stderr)
 
 
@@ -242,7 +244,15 @@ def test_without_a_usable_python_instantiation_fails_with_one_message(hosts, arm
 # ----------------------------------------------------------------------------- 2. clean exit
 
 
+#: Runs of the exit test. Without the shim's exit handler about one process in four aborted at exit
+#: (docs/master.md, docs/fmus.md): a regression passes N runs unnoticed with probability 0.75^N,
+#: 1e-5 for 40 (0.3 % for each half alone: 20 freeing, 20 exiting without freeing). 100 runs
+#: (3e-13, the figure docs/tool-import.md quotes) take 2.5 times as long: ROBOPID_TEST_EXIT_RUNS=100.
+EXIT_RUNS = int(os.environ.get("ROBOPID_TEST_EXIT_RUNS", "40"))
+
+
 def test_one_hundred_runs_exit_with_status_zero_also_without_freeing(hosts, arm, fig6_ssp, tmp_path):
+    """EXIT_RUNS runs (default 40; the name keeps the documented 100-run check's), half freeing."""
     with zipfile.ZipFile(fig6_ssp) as archive:
         archive.extract("resources/RobopidStimuli.fmu", tmp_path)
     stimuli = _extract(tmp_path / "resources" / "RobopidStimuli.fmu", tmp_path / "stimuli")
@@ -258,11 +268,11 @@ def test_one_hundred_runs_exit_with_status_zero_also_without_freeing(hosts, arm,
         lines += loop
         return lines + (["free stimuli"] if free else ["exit 0"])
 
-    runs = [(k, plan(free=k % 2 == 0)) for k in range(100)]
+    runs = [(k, plan(free=k % 2 == 0)) for k in range(EXIT_RUNS)]
     with ThreadPoolExecutor(max_workers=2) as pool:
         results = list(pool.map(lambda job: _host(hosts["fmi2"], job[1], tmp_path / f"run{job[0]}"), runs))
     aborts = [(k, r.returncode, r.stderr[-300:]) for (k, _), r in zip(runs, results) if r.returncode != 0]
-    assert aborts == [], f"{len(aborts)} of 100 runs did not exit with 0: {aborts[:3]}"
+    assert aborts == [], f"{len(aborts)} of {EXIT_RUNS} runs did not exit with 0: {aborts[:3]}"
     assert all(len(r.rows()) == 51 for r in results)
     assert all("done" in r.stdout for (k, _), r in zip(runs, results) if k % 2 == 0)
 
@@ -346,7 +356,7 @@ def test_fifty_cycles_in_one_fmpy_process_equal_a_fresh_c_host_run(hosts, arm, n
                   tmp_path / "fresh")
     assert fresh.returncode == 0, fresh.stderr[-2000:]
     args = json.dumps([str(neuroarm3_fmus["plant"]), str(neuroarm3_fmus["controller"]), list(Q0), 50, 200, STEP_S])
-    proc = subprocess.run([sys.executable, "-c", _FMPY_CYCLES, args], capture_output=True, text=True, timeout=900)
+    proc = run_python(_FMPY_CYCLES, args, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     runs = np.array(json.loads(proc.stdout.strip().splitlines()[-1]))
     assert runs.shape == (50, 201, 3)
@@ -378,33 +388,13 @@ def test_two_live_instances_of_the_same_fmus_stay_independent(hosts, arm, tmp_pa
 # ----------------------------------------------------------------------------- another Python
 
 
-def _second_interpreter() -> str:
-    """An interpreter other than the one running the tests where the machine has one (a
-    distribution's python3 besides ours), else ours (the venv is still a separate installation)."""
-    mine = os.path.realpath(sys.base_prefix)
-    for candidate in ("/usr/bin/python3", "/usr/local/bin/python3"):
-        if not os.path.exists(candidate):
-            continue
-        proc = subprocess.run([candidate, "-c", "import sys, venv; print(sys.base_prefix, sys.version_info[:2])"],
-                              capture_output=True, text=True)
-        if proc.returncode == 0 and os.path.realpath(proc.stdout.split()[0]) != mine \
-                and "(3, 1" in proc.stdout:
-            return candidate
-    return os.path.join(sys.base_prefix, "bin", "python3")
-
-
 def _cli(*args, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "robopid.cli", *args], capture_output=True, text=True,
-                          cwd=ROOT, **kwargs)
+    return run_process([sys.executable, "-m", "robopid.cli", *args], cwd=ROOT, **kwargs)
 
 
-def test_fmu_env_points_an_fmu_at_a_second_python(hosts, arm, neuroarm3_fmus, tmp_path):
-    interpreter = _second_interpreter()
-    venv = tmp_path / "second-python"
-    made = subprocess.run([interpreter, "-m", "venv", str(venv)], capture_output=True, text=True, timeout=300)
-    if made.returncode != 0:
-        pytest.skip(f"{interpreter} cannot make a virtualenv here: {made.stderr.strip()[-300:]}")
-    python = venv / "bin" / "python"
+def test_fmu_env_points_an_fmu_at_a_second_python(hosts, arm, neuroarm3_fmus, fresh_venv, tmp_path):
+    python = fresh_venv()  # a second Python where there is one, without numba (tests/conftest.py)
+    venv = python.parent.parent
     copy = tmp_path / "NeuroArm3Plant.fmu"
     shutil.copy2(neuroarm3_fmus["plant"], copy)
     # --check on the empty venv: refused, naming what is missing and the interpreter
@@ -461,8 +451,7 @@ def test_libcosim_runs_the_exported_archive_with_its_parameters(fig6_ssp, arm, s
 
     steps = 5000
     vrs = [arm["plant"].vr[f"q[{i}]"] for i in (1, 2, 3)]
-    proc = subprocess.run([sys.executable, "-c", _LIBCOSIM_RUN, str(fig6_ssp), str(steps), json.dumps(vrs)],
-                          capture_output=True, text=True, timeout=900)
+    proc = run_python(_LIBCOSIM_RUN, fig6_ssp, steps, json.dumps(vrs), timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     q = np.array(json.loads(proc.stdout.strip().splitlines()[-1]))  # at t_k, k = 1..N
     t = STEP_S * np.arange(1, steps + 1)
@@ -489,8 +478,7 @@ def test_libcosim_from_plain_c_with_an_empty_environment_exits_cleanly(hosts, fi
         pytest.skip(f"libcosimpy without {library.name}")
     out = tmp_path / "observer"
     out.mkdir()
-    proc = subprocess.run([str(hosts["cosim"]), str(library), str(fig6_ssp), str(out), "5"], capture_output=True,
-                          text=True, timeout=900, env=EMPTY_ENV, stdin=subprocess.DEVNULL)
+    proc = run_process([hosts["cosim"], library, fig6_ssp, out, "5"], timeout=900, env=EMPTY_ENV)
     assert proc.returncode == 0, f"exit {proc.returncode}:\n{proc.stderr[-3000:]}"
     plant_csv = next(out.glob("plant_*.csv"))
     data = np.genfromtxt(plant_csv, delimiter=",", names=True, deletechars="")

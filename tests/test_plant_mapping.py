@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import csv
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +18,6 @@ import pytest
 
 pytestmark = pytest.mark.fmu
 
-FMUS_SRC = Path(__file__).resolve().parent / "fmus_src"
 GAIN = (math.pi / 180, -math.pi / 180, math.pi / 180)   # controller q = gain * angle + offset
 OFFSET = (0.0, 0.0, -math.pi / 2)
 SIGN = (1.0, -1.0, 1.0)                                   # motor_torque = sign * tau
@@ -55,13 +52,10 @@ torques = false
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory, neuroarm3_fmus):
-    out = tmp_path_factory.mktemp("mapping_fmus")
-    plant, controller = neuroarm3_fmus["plant"], neuroarm3_fmus["controller"]
-    proc = subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(FMUS_SRC / "ForeignDegPlant.py"),
-                           "-d", str(out), str(FMUS_SRC / "cosim_test_base.py")], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return {"plant": plant, "controller": controller, "foreign": out / "ForeignDegPlant.fmu"}
+def fmus(test_fmu_dir, neuroarm3_fmus):
+    """Our plant and controller (the session's) and ForeignDegPlant (tests/fmus_src, the session's build)."""
+    return {"plant": neuroarm3_fmus["plant"], "controller": neuroarm3_fmus["controller"],
+            "foreign": test_fmu_dir / "ForeignDegPlant.fmu"}
 
 
 def _read(path: Path) -> dict:

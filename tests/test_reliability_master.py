@@ -9,13 +9,14 @@ no output directory).  Also: no unsafe loading in ``src/robopid`` (no pickle, TO
 from __future__ import annotations
 
 import re
-import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import fmpy
 import pytest
+
+from child import run_process
 
 from robopid.cosim import FmuFileError
 from robopid.cosim.fmu import check_fmu, load_fmu
@@ -151,8 +152,8 @@ def test_robopid_run_refuses_bad_fmus_before_anything_runs(tmp_path, case):
     scenario = tmp_path / "s.toml"
     scenario.write_text(SCENARIO.format(fmu=fmu.as_posix()))
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "robopid.cli", "run", str(scenario), "--out", str(out),
-                           "--no-progress"], capture_output=True, text=True, timeout=120)
+    proc = run_process([sys.executable, "-m", "robopid.cli", "run", scenario, "--out", out, "--no-progress"],
+                       timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert "components.plant.fmu" in proc.stderr
     line = next(ln for ln in proc.stderr.splitlines() if "components.plant.fmu" in ln)

@@ -1,9 +1,10 @@
 """Reliability of the scenario layer and ``robopid run``: bad scenarios, failing variants, SIGINT,
 ``--resume``, atomic results and determinism.
 
-Two tiny pythonfmu FMUs are built once per module: a double-integrator plant whose ``do_step``
-can fail at a chosen time (``fail_at_s``), crash its process (``mass_factor < 0``) or run slowly
-(``slow`` times the ``ROBOPID_TOY_DELAY_S`` environment variable, per step), and a PD controller.
+Two tiny pythonfmu FMUs, built once per session (the ``toy`` fixture, tests/conftest.py; sources in
+tests/toy_fmus.py): a double-integrator plant whose ``do_step`` can fail at a chosen time
+(``fail_at_s``), crash its process (``mass_factor < 0``) or run slowly (``slow`` times the
+``ROBOPID_TOY_DELAY_S`` environment variable, per step), and a PD controller.
 ``robopid run`` is called in a subprocess where the exit code matters.
 """
 
@@ -16,87 +17,17 @@ import signal
 import subprocess
 import sys
 import time
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-from toy_fmus import declare_no_feedthrough, toy_controller_source
+
+from child import clean_env, run_process
 
 from robopid.scenario import ScenarioError, parse_scenario
 from robopid.runs import EXIT_INTERRUPTED, run_scenario
 
 pytestmark = pytest.mark.fmu
-
-TOY_PLANT = '''
-import os
-import time
-
-from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
-
-
-class RelPlant(Fmi2Slave):
-    """m qdd = tau with an exact zero-order-hold step; failures and delays on request."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.v = {"q": 0.0, "qd": 0.0, "tau": 0.0, "q0": 0.0, "mass_factor": 1.0, "fail_at_s": -1.0, "slow": 0.0}
-        self.started = False
-        C, V = Fmi2Causality, Fmi2Variability
-        for name, caus, var in (("tau[1]", C.input, V.continuous), ("q[1]", C.output, V.continuous),
-                                ("qd[1]", C.output, V.continuous), ("q0[1]", C.parameter, V.fixed),
-                                ("mass_factor[1]", C.parameter, V.fixed), ("fail_at_s", C.parameter, V.fixed),
-                                ("slow", C.parameter, V.fixed)):
-            key = name.split("[")[0]
-            self.register_variable(Real(name, causality=caus, variability=var,
-                                        getter=self._getter(key), setter=self._setter(key)))
-        self.delay = float(os.environ.get("ROBOPID_TOY_DELAY_S", "0"))
-
-    def _getter(self, name):
-        def get():
-            return self.v["q0"] if name == "q" and not self.started else self.v[name]
-        return get
-
-    def _setter(self, name):
-        def set_(value):
-            self.v[name] = value
-        return set_
-
-    def exit_initialization_mode(self):
-        self.v["q"] = self.v["q0"]
-        self.started = True
-
-    def do_step(self, current_time, step_size):
-        m = self.v["mass_factor"]
-        if m < 0:
-            os._exit(3)  # a crashing FMU (only ever run in a child process)
-        if 0 <= self.v["fail_at_s"] <= current_time + 1e-12:
-            raise RuntimeError(f"injected fault at t = {current_time}")
-        if self.v["slow"] > 0 and self.delay > 0:
-            time.sleep(self.delay * self.v["slow"])
-        a = self.v["tau"] / m
-        self.v["q"] += self.v["qd"] * step_size + 0.5 * a * step_size ** 2
-        self.v["qd"] += a * step_size
-        return True
-'''
-
-TOY_CONTROLLER = toy_controller_source("RelController")
-
-
-@pytest.fixture(scope="module")
-def toy(tmp_path_factory):
-    pythonfmu = pytest.importorskip("pythonfmu")
-    root = tmp_path_factory.mktemp("rel_toy")
-    out = root / "fmus"
-    out.mkdir()
-    for name, src in (("RelPlant", TOY_PLANT), ("RelController", TOY_CONTROLLER)):
-        script = root / f"{name}.py"
-        script.write_text(src)
-        pythonfmu.FmuBuilder.build_FMU(script, dest=out)
-    declare_no_feedthrough(out / "RelPlant.fmu")
-    assert zipfile.ZipFile(out / "RelPlant.fmu").read("modelDescription.xml").decode().count('dependencies=""') == 2
-    return out
-
 
 BASE = """
 [scenario]
@@ -151,8 +82,11 @@ def write(tmp_path, toy, specs, stop=2.0, noise=None, name="s.toml"):
 
 
 def robopid_run(*args, env=None, timeout=300, **kwargs):
-    return subprocess.run([sys.executable, "-m", "robopid.cli", "run", *map(str, args), "--no-progress"],
-                          capture_output=True, text=True, timeout=timeout, env=env, **kwargs)
+    """``robopid run ARGS --no-progress`` in a child (tests/child.py); of ``env``, what differs from
+    this process's environment is added to the child's clean one."""
+    extra = {k: v for k, v in (env or {}).items() if os.environ.get(k) != v}
+    return run_process([sys.executable, "-m", "robopid.cli", "run", *args, "--no-progress"], timeout=timeout,
+                       env=clean_env(extra), **kwargs)
 
 
 def variants_in(csv: Path) -> list[str]:
@@ -644,8 +578,7 @@ def test_labels_with_pipes_and_newlines_keep_summary_tables_whole_and_files_get_
 def test_a_signal_during_an_ssp_run_keeps_the_rows_and_is_no_fmu_failure(toy, tmp_path, signal_number, code, name):
     path = write(tmp_path, toy, [("slow", {"plant.slow": 1.0})])
     archive = tmp_path / "slow.ssp"
-    exported = subprocess.run([sys.executable, "-m", "robopid.cli", "export-ssp", str(path), str(archive)],
-                              capture_output=True, text=True)
+    exported = run_process([sys.executable, "-m", "robopid.cli", "export-ssp", path, archive], timeout=300)
     assert exported.returncode == 0, exported.stderr
     out, scratch = tmp_path / "out", tmp_path / "tmp"
     scratch.mkdir()

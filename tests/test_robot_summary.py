@@ -4,13 +4,14 @@ from the same file (its own parser, its own merging of fixed links, CRBA and RNE
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+
+from child import run_process
 
 from reference.pinocchio_ref import PinocchioReference
 from robopid.cli import main
@@ -84,8 +85,7 @@ def test_summary_numbers_match_pinocchio(tmp_path):
 
 def test_json_output_is_the_summary(tmp_path):
     file, _, _, _, urdf = _cases(tmp_path)[3]
-    proc = subprocess.run([sys.executable, "-m", "robopid.cli", "robot", str(file), "--json"],
-                          capture_output=True, text=True, timeout=120)
+    proc = run_process([sys.executable, "-m", "robopid.cli", "robot", file, "--json"], timeout=120)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary == json.loads(json.dumps(robot_summary(file)))

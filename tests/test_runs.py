@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_reliability_scenario import _children_of_run, robopid_run, toy, variants_in, write  # noqa: F401
+from test_reliability_scenario import _children_of_run, robopid_run, variants_in, write
 
 from robopid.runs import EXIT_UNSTABLE, run_scenario
 from robopid.scenario import ScenarioError
@@ -24,7 +24,7 @@ pytestmark = pytest.mark.fmu
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_two_workers_give_the_bytes_of_one(toy, tmp_path):  # noqa: F811
+def test_two_workers_give_the_bytes_of_one(toy, tmp_path):
     specs = [(f"m{k}", {"plant.mass_factor": [1.0 + 0.25 * k]}) for k in range(3)]
     path = write(tmp_path, toy, specs, stop=1.0, noise=3)
     one = run_scenario(path, tmp_path / "one", progress=False, workers=1)
@@ -39,7 +39,7 @@ def test_two_workers_give_the_bytes_of_one(toy, tmp_path):  # noqa: F811
     assert (tmp_path / "two" / "results.csv").read_text() == blocks[0][0] + "\n" + "".join(b for _, b in blocks)
 
 
-def test_parallel_interrupt_stops_every_running_variant_and_resume_completes(toy, tmp_path):  # noqa: F811
+def test_parallel_interrupt_stops_every_running_variant_and_resume_completes(toy, tmp_path):
     specs = [("a", {"plant.mass_factor": [1.0]}), ("slow1", {"plant.slow": 1.0}), ("slow2", {"plant.slow": 1.0}),
              ("d", {"plant.mass_factor": [3.0]})]
     path = write(tmp_path, toy, specs)
@@ -78,7 +78,7 @@ def test_parallel_interrupt_stops_every_running_variant_and_resume_completes(toy
     assert (out / "results.csv").read_bytes() == (tmp_path / "fresh" / "results.csv").read_bytes()
 
 
-def test_a_folder_holding_another_scenario_files_results_is_refused(toy, tmp_path):  # noqa: F811
+def test_a_folder_holding_another_scenario_files_results_is_refused(toy, tmp_path):
     """Two scenario files with the same [scenario] name: never the same folder silently."""
     first = write(tmp_path, toy, [("a", {})], stop=0.1, name="first.toml")
     second = write(tmp_path, toy, [("a", {})], stop=0.1, name="second.toml")

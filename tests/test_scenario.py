@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from toy_fmus import declare_no_feedthrough, toy_controller_source
 
 from robopid.errors import RobopidError
 from robopid.scenario import ScenarioError, load_scenario, parse_scenario, resolve_scenario
@@ -434,72 +433,8 @@ def test_duplicate_labels_missing_fmu_and_bad_toml(fmus, tmp_path):
         load_scenario(tmp_path / "missing.toml")
 
 
-# --- running scenarios: two tiny pythonfmu FMUs and an independent recursion ------------------------
-
-TOY_PLANT = '''
-import os
-
-from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
-
-
-class ToyPlant(Fmi2Slave):
-    """m qdd = tau + tau_dist with an exact zero-order-hold step; do_step fails when m <= 0."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.v = {"q": 0.0, "qd": 0.0, "tau": 0.0, "tau_dist": 0.0, "q0": 0.0, "mass_factor": 1.0}
-        self.started = False
-        C, V = Fmi2Causality, Fmi2Variability
-        for name, caus, var in (("tau", C.input, V.continuous), ("tau_dist", C.input, V.continuous),
-                                ("q", C.output, V.continuous), ("qd", C.output, V.continuous),
-                                ("q0", C.parameter, V.fixed), ("mass_factor", C.parameter, V.fixed)):
-            self.register_variable(Real(f"{name}[1]", causality=caus, variability=var,
-                                        getter=self._getter(name), setter=self._setter(name)))
-
-    def _getter(self, name):
-        def get():
-            return self.v["q0"] if name == "q" and not self.started else self.v[name]
-        return get
-
-    def _setter(self, name):
-        def set_(value):
-            self.v[name] = value
-        return set_
-
-    def exit_initialization_mode(self):
-        self.v["q"] = self.v["q0"]
-        self.started = True
-
-    def do_step(self, current_time, step_size):
-        m = self.v["mass_factor"]
-        if m < 0:
-            os._exit(3)  # a crashing FMU (only ever run in a child process)
-        if m == 0:
-            raise ValueError(f"mass_factor must be > 0, got {m}")
-        a = (self.v["tau"] + self.v["tau_dist"]) / m
-        self.v["q"] += self.v["qd"] * step_size + 0.5 * a * step_size ** 2
-        self.v["qd"] += a * step_size
-        return True
-'''
-
-TOY_CONTROLLER = toy_controller_source("ToyController")
-
-
-@pytest.fixture(scope="module")
-def toy_fmus(tmp_path_factory):
-    pythonfmu = pytest.importorskip("pythonfmu")
-    root = tmp_path_factory.mktemp("toy")
-    out = root / "fmus"
-    out.mkdir()
-    for name, src in (("ToyPlant", TOY_PLANT), ("ToyController", TOY_CONTROLLER)):
-        script = root / f"{name}.py"
-        script.write_text(src)
-        pythonfmu.FmuBuilder.build_FMU(script, dest=out)
-    declare_no_feedthrough(out / "ToyPlant.fmu")
-    xml = zipfile.ZipFile(out / "ToyPlant.fmu").read("modelDescription.xml").decode()
-    assert xml.count('dependencies=""') == 2
-    return out
-
+# --- running scenarios: two tiny pythonfmu FMUs (the `toy_fmus` fixture, tests/conftest.py) and an
+# independent recursion ----------------------------------------------------------------------------
 
 TOY = """
 [scenario]

@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from child import run_process, run_python
+
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED_FIG6 = ROOT / "scenarios" / "paper_fig6.toml"
 #: paper_fig6 pointing at the session's NeuroArm-3 FMUs (set by the fixture below; the shipped
@@ -81,15 +83,13 @@ _CHILD = textwrap.dedent(
 
 
 def _child(case: str, src, out: Path, *extra: str) -> np.ndarray:
-    proc = subprocess.run([sys.executable, "-c", _CHILD, case, str(src), str(out), *extra],
-                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    proc = run_python(_CHILD, case, src, out, *extra, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, f"{case} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
     return np.load(out)
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "robopid.cli", *args], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT)
+    return run_process([sys.executable, "-m", "robopid.cli", *args], timeout=300, cwd=ROOT)
 
 
 @pytest.fixture(scope="module")

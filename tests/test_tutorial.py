@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from child import run_process
+
 pytestmark = pytest.mark.fmu
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -51,8 +53,7 @@ def tutorial_run(tmp_path_factory):
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     outputs = []
     for block in shell_blocks(TUTORIAL.read_text(encoding="utf-8")):
-        proc = subprocess.run(["bash", "-e", "-c", block], cwd=work, env=env, capture_output=True, text=True,
-                              timeout=600)
+        proc = run_process(["bash", "-e", "-c", block], cwd=work, env=env, timeout=600)
         assert proc.returncode == 0, (f"tutorial block failed (rc {proc.returncode}):\n{block}\n"
                                       f"stdout:\n{proc.stdout[-3000:]}\nstderr:\n{proc.stderr[-3000:]}")
         outputs.append((block, proc.stdout))

@@ -259,10 +259,11 @@ def test_an_ssp_name_cannot_choose_where_results_go(fig6_archive, tmp_path, monk
 
 
 def test_fmu_env_checks_the_archive_before_reading_it(neuroarm3_fmus, tmp_path):
-    import subprocess
     import sys
 
+    from child import run_process
+
     bomb = _rewrite(neuroarm3_fmus["plant"], tmp_path / "Bomb.fmu", extra=[("resources/zeros.bin", bytes(64 << 20))])
-    proc = subprocess.run([sys.executable, "-m", "robopid.cli", "fmu-env", str(bomb), "--python", sys.executable,
-                           "--check"], capture_output=True, text=True, timeout=120)
+    proc = run_process([sys.executable, "-m", "robopid.cli", "fmu-env", bomb, "--python", sys.executable, "--check"],
+                       timeout=120)
     assert proc.returncode == 2 and "refusing a possible zip bomb" in proc.stderr, proc.stderr

@@ -4,13 +4,14 @@ its hand-expanded URDF and against Pinocchio; the errors of the expansion name f
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from child import run_process
 
 from reference.pinocchio_ref import PinocchioReference
 from robopid.errors import RobotDescriptionError
@@ -192,8 +193,7 @@ def test_robot_command_takes_xacro_options():
     from robopid.cli import main
 
     def run(*args):
-        return subprocess.run([sys.executable, "-m", "robopid.cli", *args], capture_output=True, text=True,
-                              timeout=120)
+        return run_process([sys.executable, "-m", "robopid.cli", *args], timeout=120)
 
     proc = run("robot", str(XACRO), "--package-dir", f"demo_tools={ARM_DIR / 'demo_tools'}",
                "--xacro-arg", "prefix:=r_", "--json")
@@ -224,11 +224,10 @@ def test_build_fmus_from_xacro_runs_like_pinocchio(tmp_path):
     from fmpy import simulate_fmu
 
     root = HERE.parent
-    proc = subprocess.run(
-        [sys.executable, str(root / "build_fmus.py"), "--robot", str(XACRO), "--out", str(tmp_path),
+    proc = run_process(
+        [sys.executable, root / "build_fmus.py", "--robot", XACRO, "--out", tmp_path,
          "--xacro-arg", "payload_kg:=0.7", "--package-dir", f"demo_tools={ARM_DIR / 'demo_tools'}",
-         "--engines", "pinocchio", "--status-shim", "off"],
-        capture_output=True, text=True, timeout=600, cwd=str(root))
+         "--engines", "pinocchio", "--status-shim", "off"], timeout=600, cwd=str(root))
     assert proc.returncode == 0, proc.stderr
     assert "chain base_link → tool0 (3 joints: shoulder_pan_joint, shoulder_lift_joint, elbow_joint)" in proc.stdout
     assert "locked joints: none" in proc.stdout

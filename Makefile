@@ -26,8 +26,12 @@ demo: $(STAMP)
 	$(VENV)/bin/robopid run scenarios/swap_plants.toml --out $(RESULTS)/swap_plants
 	@echo "figures and tables: $(RESULTS)/paper_fig5/, $(RESULTS)/paper_fig6/, $(RESULTS)/swap_plants/ (summary.md, *.png, results.csv)"
 
+# Test modules are spread over TEST_WORKERS processes (pytest-xdist), each file whole on one worker
+# (its module fixtures run once); TEST_WORKERS=0 runs them in this process, one after the other.
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py

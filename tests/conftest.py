@@ -150,7 +150,7 @@ def _second_interpreter() -> str:
         if not os.path.exists(candidate):
             continue
         proc = subprocess.run([candidate, "-c", "import sys, venv; print(sys.base_prefix, sys.version_info[:2])"],
-                              capture_output=True, text=True)
+                              capture_output=True, text=True, timeout=60)
         if proc.returncode == 0 and os.path.realpath(proc.stdout.split()[0]) != mine \
                 and "(3, 1" in proc.stdout:
             return candidate

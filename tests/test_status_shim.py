@@ -10,20 +10,18 @@ of the same FMU driven the same way.
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
 
+from child import run_case
+
 from robopid.fmu import status_shim
 from robopid.fmu.builder import FmuBuildError, build_fmu, load_model
 
-HERE = Path(__file__).resolve().parent
-SRC = HERE.parent / "src"
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the shim is built for Linux")
@@ -195,14 +193,8 @@ def _case_error_cycles(path, count):
 
 # -- test side ----------------------------------------------------------------------------------
 def _run(case, *args):
-    code = (f"import json, sys; sys.path[:0] = [{str(HERE)!r}, {str(SRC)!r}]; "
-            f"import test_status_shim as m; "
-            f"print('RESULT=' + json.dumps(m._case_{case}(*json.loads(sys.argv[1]))))")
-    proc = subprocess.run([sys.executable, "-c", code, json.dumps(args)], capture_output=True, text=True,
-                          timeout=600, cwd=str(HERE))
-    assert proc.returncode == 0, f"case {case} failed (rc {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT=")][-1]
-    return json.loads(line[len("RESULT="):])
+    """``_case_<case>(*args)`` of this module in a fresh Python; its JSON result (tests/child.py)."""
+    return run_case("test_status_shim", case, *args)
 
 
 def _wrapped(fmu_dir, tmp_path, name):

@@ -244,10 +244,12 @@ def test_without_a_usable_python_instantiation_fails_with_one_message(hosts, arm
 # ----------------------------------------------------------------------------- 2. clean exit
 
 
-#: Runs of the exit test. Without the shim's exit handler about one process in four aborted at exit
-#: (docs/master.md, docs/fmus.md): a regression passes N runs unnoticed with probability 0.75^N,
-#: 1e-5 for 40 (0.3 % for each half alone: 20 freeing, 20 exiting without freeing). 100 runs
-#: (3e-13, the figure docs/tool-import.md quotes) take 2.5 times as long: ROBOPID_TEST_EXIT_RUNS=100.
+#: Runs of the exit test. Measured with this C host and the shim compiled without its exit handler
+#: (the atexit call removed): 40 of 40 runs aborted (SIGABRT), freeing or not; with plain fmpy about
+#: one process in four did (docs/master.md). Even at that lower rate a regression passes N runs
+#: unnoticed with probability 0.75^N: 1e-5 for 40 (0.3 % for each half alone, 20 freeing and 20
+#: exiting without freeing). The 100 runs docs/tool-import.md quotes (2.5 times as long):
+#: ROBOPID_TEST_EXIT_RUNS=100.
 EXIT_RUNS = int(os.environ.get("ROBOPID_TEST_EXIT_RUNS", "40"))
 
 

@@ -17,7 +17,8 @@ from .common import PROG
 
 
 def run_command(argv: Sequence[str] | None = None) -> int:
-    """``robopid run SCENARIO.toml [--out DIR] [--resume] [--no-progress]``; returns the exit code.
+    """``robopid run SCENARIO.toml [--out DIR] [--workers N] [--resume] [--force] [--no-progress]``;
+    returns the exit code.
 
     Prints the metrics table; 0 when every variant completed, 1 when one failed,
     2 for an invalid scenario (all problems printed to stderr), 130 after Ctrl-C / SIGINT
@@ -31,16 +32,18 @@ def run_command(argv: Sequence[str] | None = None) -> int:
 
 def configure_run_parser(parser) -> None:
     """Declare the options of ``robopid run`` on an argparse parser."""
-    parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (docs/scenario-format.md)")
+    parser.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (docs/scenario-format.md), or an "
+                        "SSP archive X.ssp (docs/ssp.md)")
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="output directory (default: results/<scenario file name without .toml>)")
     parser.add_argument("--resume", action="store_true",
-                        help="keep the variants a previous run of this scenario completed in DIR and run only the others")
+                        help="keep the variants a previous run of this scenario (or SSP archive) completed in DIR "
+                             "and run only the others")
     parser.add_argument("--workers", type=int, metavar="N", default=None,
                         help="variants run at the same time, each in its own process (default: the number of "
                              "cores); results are byte-identical whatever N")
     parser.add_argument("--force", action="store_true",
-                        help="write into DIR even when it holds another scenario file's results")
+                        help="write into DIR even when it holds another scenario file's (or SSP archive's) results")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     parser.add_argument("--max-memory-mb", type=float, metavar="MB", default=None,
                         help="largest memory one run may allocate before its first step (default: half the "
@@ -134,22 +137,30 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_ssp(args: argparse.Namespace) -> int:
-    """``robopid run OUT.ssp``: the archive's system with our master (results.csv in --out)."""
-    from robopid.cosim.errors import CosimConfigError, CosimError
+    """``robopid run OUT.ssp [--out DIR] [--workers N] [--resume] [--force]``: the archive's system
+    with our master, through ``runs/`` (results.csv, variants/, summary.md, figures in --out)."""
+    from robopid.cosim.errors import CosimConfigError
     from robopid.interop.ssp import SspError, run_ssp
+    from robopid.runs import VariantFailed
 
     if not _options_applied(args):
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print(f"{PROG} run: --workers {args.workers}; expected an integer >= 1", file=sys.stderr)
         return 2
     from robopid import interrupts
 
     try:
-        with interrupts.interruptible():  # outside the steps (loading, writing): at once
+        # SIGINT and SIGTERM: raised here at once (the FMUs run in the variant process, which
+        # stops between two steps and hands over its rows)
+        with interrupts.interruptible():
             path = run_ssp(args.scenario, args.out, progress=args.progress,
-                           allow_external_sources=args.allow_external_fmu)
-    except (SspError, CosimConfigError) as exc:
+                           allow_external_sources=args.allow_external_fmu, resume=args.resume, force=args.force,
+                           workers=args.workers)
+    except (SspError, CosimConfigError) as exc:  # the archive, its FMUs, the output folder: bad input
         print(f"{PROG} run: {exc}", file=sys.stderr)
         return 2
-    except CosimError as exc:
+    except VariantFailed as exc:
         print(f"{PROG} run: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:
@@ -159,5 +170,8 @@ def _run_ssp(args: argparse.Namespace) -> int:
               + (f"; the rows recorded so far are in {kept}" if kept else "; nothing was recorded yet"),
               file=sys.stderr)
         return stopped.exit_code
+    except OSError as exc:  # output directory not writable, disk full: the previous files stay intact
+        print(f"{PROG} run: cannot write the results: {exc}", file=sys.stderr)
+        return 1
     print(f"wrote {path}")
     return 0

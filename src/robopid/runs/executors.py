@@ -59,7 +59,9 @@ class Outcome:
     """How one variant ended: ``status`` "done", "failed" or "interrupted".
 
     ``results``: the recorded rows (done); ``partial``: rows recorded before a failure or the
-    interruption, or None; ``message``: the failure, with the simulation time when known.
+    interruption, or None; ``message``: the failure, with the simulation time when known;
+    ``error``: the exception of a failure (`VariantFailed` for an isolated variant, with its
+    ``kind``, the master's error class name), for callers that tell kinds of failure apart.
     """
 
     label: str
@@ -67,6 +69,7 @@ class Outcome:
     results: object = None
     partial: object = None
     message: str = ""
+    error: Exception | None = None
 
 
 # ----------------------------------------------------------------------------- the child process
@@ -264,7 +267,7 @@ def _outcome(label: str, call: Callable) -> Outcome:
     except Exception as exc:  # a failing variant must not lose the others
         partial = getattr(exc, "partial_results", None)
         return Outcome(label, "failed", partial=partial if partial is not None and len(partial) else None,
-                       message=_failure(exc))
+                       message=_failure(exc), error=exc)
 
 
 def run_variants(jobs: Sequence[Mapping], on_outcome: Callable[[Outcome], None], *, workers: int = 1,

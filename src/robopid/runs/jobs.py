@@ -1,9 +1,11 @@
-"""A variant as a job: plain JSON data (:func:`variant_job`) → the master's ``(System, Experiment)``
-(:func:`system_from_job`); recorded results as ``.npz`` of plain arrays."""
+"""A variant as a job: plain JSON data (:func:`variant_job` from a scenario, :func:`job_from_system`
+from any master ``System``) → the master's ``(System, Experiment)`` (:func:`system_from_job`);
+recorded results as ``.npz`` of plain arrays. The format is in docs/architecture.md ("The job")."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from robopid.scenario.resolve import ResolvedScenario, variant_fmu
@@ -52,20 +54,71 @@ def variant_job(resolved: ResolvedScenario, label: str) -> dict:
     })
 
 
+def job_from_system(system, experiment, label: str, record: Sequence[str] | None = None,
+                    record_every: int = 1) -> dict:
+    """The job of a master ``System`` and ``Experiment`` (e.g. an SSP archive's), in the format of
+    `variant_job`: ``system_from_job`` gives back an equal ``(System, Experiment)``.
+
+    Parameters
+    ----------
+    system : robopid.cosim.System
+        Its stimuli must have a plain form (``Signal.to_plain``: the signals of robopid.cosim.stimuli).
+    experiment : robopid.cosim.Experiment
+    label : str
+        The variant's label (``variant`` column of results.csv).
+    record : sequence of str, optional
+        Names ``component.variable`` to record; None: every output (the master's default).
+    record_every : int
+        Record every that many base steps.
+
+    Returns
+    -------
+    dict
+        JSON-compatible. Beyond `variant_job`'s keys, only what differs from the defaults:
+        ``components[].logging_on`` when False, ``experiment.start_inputs`` when not "propagated".
+    """
+    from robopid.cosim.algorithm import CouplingScheme
+
+    components = []
+    for c in system.components:
+        entry = {"name": c.name, "fmu": os.fspath(c.fmu_path), "parameters": dict(c.parameters),
+                 "start": dict(c.start_values), "step_multiple": c.step_multiple}
+        if not c.logging_on:
+            entry["logging_on"] = False
+        components.append(entry)
+    ex = {"start": experiment.start_s, "stop": experiment.stop_s, "step": experiment.step_size_s,
+          "algorithm": CouplingScheme(experiment.scheme).value}
+    if experiment.start_inputs != "propagated":
+        ex["start_inputs"] = experiment.start_inputs
+    return _plain({
+        "label": str(label),
+        "components": components,
+        "connections": [{"source": c.source, "target": c.destination, "gain": c.gain, "offset": c.offset}
+                        for c in system.connections],
+        "stimuli": [{"target": target, "kind": plain["kind"], "key": None, "fields": plain["fields"]}
+                    for target, plain in ((t, s.to_plain()) for t, s in system.stimulus_list())],
+        "experiment": ex,
+        "record": None if record is None else list(record),
+        "record_every": record_every,
+    })
+
+
 def system_from_job(job: Mapping):
-    """The master's ``(System, Experiment)`` from a `variant_job` dictionary."""
+    """The master's ``(System, Experiment)`` from a `variant_job` / `job_from_system` dictionary
+    (absent optional keys: ``logging_on`` True, ``start_inputs`` "propagated")."""
     from robopid.cosim.algorithm import CouplingScheme
     from robopid.cosim.connections import Connection
     from robopid.cosim.master import Component, Experiment, System
     from robopid.cosim.stimuli import signal_from_plain
 
     components = [Component(c["name"], Path(c["fmu"]), dict(c["parameters"]), dict(c["start"]),
-                            int(c["step_multiple"])) for c in job["components"]]
+                            int(c["step_multiple"]), bool(c.get("logging_on", True))) for c in job["components"]]
     connections = [Connection.between(c["source"], c["target"], c["gain"], c["offset"]) for c in job["connections"]]
     stimuli = [(s["target"], signal_from_plain(s["kind"], s["fields"], source=s.get("key") or s["target"]))
                for s in job["stimuli"]]
     ex = job["experiment"]
-    experiment = Experiment(float(ex["start"]), float(ex["stop"]), float(ex["step"]), CouplingScheme(ex["algorithm"]))
+    experiment = Experiment(float(ex["start"]), float(ex["stop"]), float(ex["step"]), CouplingScheme(ex["algorithm"]),
+                            str(ex.get("start_inputs", "propagated")))
     return System(components, connections, stimuli), experiment
 
 

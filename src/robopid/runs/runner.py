@@ -131,7 +131,7 @@ def run_scenario(scenario, out_dir, progress: bool = True, resume: bool = False,
     except FolderInUse as exc:
         raise ScenarioError([Problem(str(scenario.path), "", str(exc))]) from None
     try:
-        store = RunStore(out_dir, scenario)
+        store = RunStore.for_scenario(out_dir, scenario)
         store.check_owner(force)
         return _run(resolved, store, progress, resume, isolate, workers or default_workers())
     finally:

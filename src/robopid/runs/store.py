@@ -1,18 +1,19 @@
-"""The output folder of a scenario run (:class:`RunStore`).
+"""The output folder of a run of a scenario file or an SSP archive (:class:`RunStore`).
 
 What it holds, and when each file is written:
 
 * ``variants/NNN-<label>.csv``: one variant's rows (``variant, time, ...`` as results.csv), written
   atomically the moment the variant completes: a run never rewrites what it has already written;
-* ``.robopid-run.json``, the manifest: the scenario file and its SHA-256, and per completed variant
+* ``.robopid-run.json``, the manifest: the owner file (scenario or SSP archive; key ``scenario_file``)
+  and its SHA-256 (``scenario_sha256``), and per completed variant
   its file, row count and the SHA-256 of its rows (what ``--resume`` checks); rewritten atomically
   after each variant;
-* ``results.csv``: every completed variant in the scenario's order, written once when the run
+* ``results.csv``: every completed variant in the owner's order, written once when the run
   ends (also after an interruption or a failure), from the variants in memory;
 * ``partial.csv``: the rows of variants that failed or were interrupted, when there are any.
 
-A folder belongs to the scenario file that first wrote it: another scenario file's run is refused
-unless forced (two scenarios never overwrite each other's results silently).
+A folder belongs to the file (scenario or SSP archive) that first wrote it: another file's run is
+refused unless forced (two runs never overwrite each other's results silently).
 """
 
 from __future__ import annotations
@@ -41,22 +42,47 @@ def variant_digest(label: str, results) -> dict:
     return {"rows": len(results), "sha256": hashlib.sha256(format_block(str(label), results).encode()).hexdigest()}
 
 
-class RunStore:
-    """The output folder ``out_dir`` of one run of ``scenario`` (see the module docstring)."""
+def _describe(owner: str) -> str:
+    """What the owner of a folder is, for messages: "scenario file", "SSP archive" or "file"."""
+    suffix = Path(owner).suffix.lower()
+    return {".toml": "scenario file", ".ssp": "SSP archive"}.get(suffix, "file")
 
-    def __init__(self, out_dir: Path, scenario):
+
+class RunStore:
+    """The output folder ``out_dir`` of one run of ``owner_file`` (see the module docstring).
+
+    Parameters
+    ----------
+    out_dir : Path
+    owner_file : str or Path
+        The scenario file or SSP archive whose results the folder holds (identified by its
+        resolved path; ``--resume`` checks its SHA-256).
+    labels : sequence of str
+        The variants' labels in the owner's order (the manifest lists them in that order).
+    kind : str
+        How messages name the owner ("scenario", "SSP archive").
+    """
+
+    def __init__(self, out_dir: Path, owner_file, labels, kind: str = "scenario"):
         self.out_dir = Path(out_dir)
-        self.scenario = scenario
+        self.owner_path = str(owner_file)
+        self.labels = tuple(str(label) for label in labels)
+        self.kind = kind
         self.results_path = self.out_dir / "results.csv"
         self.partial_path = self.out_dir / "partial.csv"
         self.manifest_path = self.out_dir / MANIFEST_NAME
         try:
-            self.digest = hashlib.sha256(Path(scenario.path).read_bytes()).hexdigest()
+            self.digest = hashlib.sha256(Path(owner_file).read_bytes()).hexdigest()
         except OSError:
             self.digest = ""
-        self.scenario_file = str(Path(scenario.path).resolve())
+        self.scenario_file = str(Path(owner_file).resolve())
         self._previous = self._read_manifest()
         self._entries: dict = {}
+
+    @classmethod
+    def for_scenario(cls, out_dir: Path, scenario) -> "RunStore":
+        """The store of a parsed `robopid.scenario.Scenario` (its file, its variants' labels)."""
+        return cls(out_dir, scenario.path, [v.label for v in scenario.variants])
 
     # -- ownership and resume ------------------------------------------------------------------
 
@@ -68,22 +94,22 @@ class RunStore:
         return manifest if isinstance(manifest, dict) else {}
 
     def _refuse(self, message: str):
-        raise ScenarioError([Problem(str(self.scenario.path), "", message)])
+        raise ScenarioError([Problem(self.owner_path, "", message)])
 
     def check_owner(self, force: bool) -> None:
-        """Refuse to write into a folder that holds another scenario file's results (unless ``force``)."""
+        """Refuse to write into a folder that holds another file's results (unless ``force``)."""
         if force:
             return
         owner = self._previous.get("scenario_file")
         if owner is not None and owner != self.scenario_file:
-            self._refuse(f"{self.out_dir} holds the results of another scenario file ({owner}); choose another "
+            self._refuse(f"{self.out_dir} holds the results of another {_describe(owner)} ({owner}); choose another "
                          "folder with --out, or overwrite them with --force")
         if not self._previous and self.results_path.exists():
-            self._refuse(f"{self.out_dir} already has a results.csv that no robopid run of this scenario wrote; "
+            self._refuse(f"{self.out_dir} already has a results.csv that no robopid run of this {self.kind} wrote; "
                          "choose another folder with --out, or overwrite it with --force")
 
     def kept_for_resume(self) -> dict:
-        """The completed variants ``--resume`` may keep: the manifest names this scenario file's
+        """The completed variants ``--resume`` may keep: the manifest names this owner file's
         current content and each variant's rows still have their count and checksum. Anything
         else runs again, with a message; a corrupted file is never a traceback."""
         manifest = self._previous
@@ -91,7 +117,7 @@ class RunStore:
             return {}
         if manifest.get("scenario_sha256") != self.digest:
             self._refuse(f"cannot resume in {self.out_dir}: its results come from another version of this "
-                         "scenario (or none); run without --resume")
+                         f"{self.kind} (or none); run without --resume")
         kept = {}
         recorded = manifest.get("variants", {})
         old_layout = any("file" not in entry for entry in recorded.values() if isinstance(entry, dict))
@@ -146,13 +172,13 @@ class RunStore:
         self._write_manifest()
 
     def _write_manifest(self) -> None:
-        order = [v.label for v in self.scenario.variants]
+        order = self.labels
         write_text_atomic(self.manifest_path, json.dumps({
             "format": MANIFEST_FORMAT, "scenario_file": self.scenario_file, "scenario_sha256": self.digest,
             "variants": {label: self._entries[label] for label in order if label in self._entries}}, indent=1) + "\n")
 
     def write_results(self, ordered) -> Path | None:
-        """results.csv from ``[(label, Results)]`` in the scenario's order (None: nothing completed)."""
+        """results.csv from ``[(label, Results)]`` in the owner's order (None: nothing completed)."""
         if not ordered:
             return None
         write_results_csv(self.results_path, ordered)

@@ -585,16 +585,47 @@ def test_a_signal_during_an_ssp_run_keeps_the_rows_and_is_no_fmu_failure(toy, tm
     env = dict(os.environ, ROBOPID_TOY_DELAY_S="0.05", TMPDIR=str(scratch))
     proc = subprocess.Popen([sys.executable, "-m", "robopid.cli", "run", str(archive), "--out", str(out),
                              "--no-progress", "--workers", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    stdout, stderr = _interrupt(proc, signal_number, wait_s=4.0)  # loading, then about 40 of the 200 slow steps
+    def child_running():  # the archive's variant runs in an isolated process, like a scenario's
+        assert _children_of_run(scratch), "the variant process should be running now"
+
+    stdout, stderr = _interrupt(proc, signal_number, wait_s=3.0, before=child_running,  # loading, then some of 200 slow steps
+                                ready=lambda: bool(_children_of_run(scratch)))
     assert proc.returncode == code, stderr
     assert f"interrupted ({name}); the rows recorded so far are in {out / 'partial.csv'}" in stderr
     assert "Traceback" not in stderr and "fmi2" not in stderr and "Fatal" not in stderr
     assert variants_in(out / "partial.csv") == ["slow"] and not (out / "results.csv").exists()
     assert not list(out.glob(".*.tmp")) and not (out / ".robopid.lock").exists()
     assert list(scratch.iterdir()) == []  # the archive's and the FMUs' extraction folders are gone
+    assert _children_of_run(scratch) == []  # and the variant process
+    assert not (out / "variants").exists() or not list((out / "variants").iterdir())  # nothing completed
     summary = (out / "summary.md").read_text()
     assert f"`slow`: **INTERRUPTED** ({name})" in summary and "are in `partial.csv`" in summary
     assert "missing: t >" in summary
+
+
+def test_an_ssp_run_failing_in_its_variant_process_keeps_the_rows_and_says_why(toy, tmp_path):
+    """An FMU error in the archive's variant process: exit 1, the message, rows in partial.csv; the
+    master refusing the run (memory limit) in that process: exit 2, bad input. No temp folder left."""
+    path = write(tmp_path, toy, [("midrun", {"plant.fail_at_s": 0.5})])
+    archive = tmp_path / "midrun.ssp"
+    exported = subprocess.run([sys.executable, "-m", "robopid.cli", "export-ssp", str(path), str(archive)],
+                              capture_output=True, text=True)
+    assert exported.returncode == 0, exported.stderr
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    env = dict(os.environ, TMPDIR=str(scratch))
+    out = tmp_path / "out"
+    proc = robopid_run(archive, "--out", out, env=env)
+    assert proc.returncode == 1, proc.stderr
+    assert "injected fault at t = 0.5" in proc.stderr and "Traceback" not in proc.stderr
+    assert variants_in(out / "partial.csv") == ["midrun"] and not (out / "results.csv").exists()
+    assert 40 <= len(rows_of(out / "partial.csv", "midrun")) <= 51  # t = 0 ... 0.5 s at h = 0.01 s
+    assert "`midrun`: **FAILED**" in (out / "summary.md").read_text()
+    assert list(scratch.iterdir()) == []
+    proc = robopid_run(archive, "--out", tmp_path / "small", "--max-memory-mb", "0.001", env=env)
+    assert proc.returncode == 2, proc.stderr
+    assert "would allocate about" in proc.stderr and "--max-memory-mb" in proc.stderr
+    assert list(scratch.iterdir()) == []
 
 
 def test_a_real_sigint_in_an_in_process_run_is_an_interruption_not_an_fmu_failure(toy, tmp_path):

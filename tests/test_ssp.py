@@ -8,6 +8,7 @@ our master run on the *scenario file* (not the archive).
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import textwrap
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from child import run_process, run_python
+from child import clean_env, run_process, run_python
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED_FIG6 = ROOT / "scenarios" / "paper_fig6.toml"
@@ -88,8 +89,8 @@ def _child(case: str, src, out: Path, *extra: str) -> np.ndarray:
     return np.load(out)
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return run_process([sys.executable, "-m", "robopid.cli", *args], timeout=300, cwd=ROOT)
+def _cli(*args: str, env=None) -> subprocess.CompletedProcess:
+    return run_process([sys.executable, "-m", "robopid.cli", *args], env=env, timeout=300, cwd=ROOT)
 
 
 @pytest.fixture(scope="module")
@@ -266,38 +267,176 @@ def test_fmpy_container_fmu_agrees_with_our_gauss_seidel(fig6_ssp, tmp_path):
 # ----------------------------------------------------------------------------- CLI and errors
 
 
-def test_cli_run_ssp_writes_results(fig6_ssp, tmp_path):
-    from robopid.results import read_results_csv
-
-    proc = _cli("run", str(fig6_ssp), "--out", str(tmp_path / "out"), "--no-progress")
-    assert proc.returncode == 0, proc.stderr
-    csv = tmp_path / "out" / "results.csv"
-    assert csv.is_file()
-    runs = read_results_csv(csv)
-    assert list(runs) == ["+10%"]
-    res = runs["+10%"]
-    assert abs(res.time[-1] - 5.0) < 1e-12 and "plant.q[1]" in res.names
-    # the same summary, metrics and figures as the scenario run of that variant (issue #13)
-    from robopid.runs import run_scenario
-
+def _plus10_scenario(folder: Path) -> Path:
+    """paper_fig6 with only its "+10%" variant: the scenario the archive ``fig6_ssp`` holds."""
     text = FIG6.read_text()
     head, variants = text.split("[[variants]]", 1)[0], "[[variants]]" + text.split("[[variants]]", 1)[1]
     plus10 = next(v for v in variants.split("[[variants]]") if 'label = "+10%"' in v)
     rest = variants[variants.index("[metrics]"):]
-    toml = tmp_path / "fig6_plus10.toml"
+    toml = folder / "fig6_plus10.toml"
     toml.write_text(head + "[[variants]]" + plus10.split("[metrics]")[0] + rest)
-    report = run_scenario(toml, tmp_path / "toml", progress=False, workers=1)
-    assert report.exit_code == 0, report.failures
+    return toml
+
+
+@pytest.fixture(scope="module")
+def ssp_and_toml_runs(fig6_ssp, tmp_path_factory) -> dict:
+    """``robopid run fig6.ssp`` and ``robopid run`` of the same scenario (variant +10 % only),
+    each into a folder of its own: ``{"ssp": folder, "toml": folder, "scenario": toml file}``.
+    Tests that change a folder work on a copy."""
+
+    root = tmp_path_factory.mktemp("ssp_vs_toml")
+    toml = _plus10_scenario(root)
+    scratch = root / "tmp"  # the run's temporary folders (the extracted archive, the variant's): none left
+    scratch.mkdir()
+    proc = _cli("run", str(fig6_ssp), "--out", str(root / "ssp"), "--no-progress", env=clean_env({"TMPDIR": str(scratch)}))
+    assert proc.returncode == 0, proc.stderr
+    assert list(scratch.iterdir()) == []
+    proc = _cli("run", str(toml), "--out", str(root / "toml"), "--no-progress", "--workers", "1")
+    assert proc.returncode == 0, proc.stderr
+    return {"ssp": root / "ssp", "toml": root / "toml", "scenario": toml}
+
+
+def test_cli_run_ssp_writes_results(ssp_and_toml_runs):
+    """``robopid run X.ssp`` writes what the TOML run of the same scenario writes (issue #13):
+    results.csv and variants/001-+10%.csv byte for byte, the metrics rows, the figures."""
+    from robopid.results import read_results_csv
+
+    out, toml = ssp_and_toml_runs["ssp"], ssp_and_toml_runs["toml"]
+    csv = out / "results.csv"
+    runs = read_results_csv(csv)
+    assert list(runs) == ["+10%"]
+    res = runs["+10%"]
+    assert abs(res.time[-1] - 5.0) < 1e-12 and "plant.q[1]" in res.names
+    # the same bytes as the scenario run: the archive's stimulus FMU gives exactly the master's stimuli
+    assert csv.read_bytes() == (toml / "results.csv").read_bytes()
+    assert sorted(p.name for p in (out / "variants").iterdir()) == ["001-+10%.csv"]
+    assert (out / "variants" / "001-+10%.csv").read_bytes() == (toml / "variants" / "001-+10%.csv").read_bytes()
+    assert not (out / "partial.csv").exists()
+    manifest = json.loads((out / ".robopid-run.json").read_text())
+    toml_manifest = json.loads((toml / ".robopid-run.json").read_text())
+    assert set(manifest) == set(toml_manifest)  # one manifest format for both
+    assert Path(manifest["scenario_file"]).name == "fig6.ssp"
+    assert manifest["variants"] == toml_manifest["variants"]  # same file, rows and checksum
 
     def table(folder):
         return [line for line in (folder / "summary.md").read_text().splitlines() if line.startswith("| +10% |")]
 
-    assert len(table(tmp_path / "toml")) == 3 and table(tmp_path / "out") == table(tmp_path / "toml")
-    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert len(table(toml)) == 3 and table(out) == table(toml)
+    summary = (out / "summary.md").read_text()
     assert "## Controller tuning" in summary and "| 0.1 | 100 | 250 | 15 | 0.025 |" in summary
     for png in ("responses.png", "torques.png"):
-        assert (tmp_path / "out" / png).stat().st_size > 10_000 and f"![{png[:-4]}]({png})" in summary
+        assert (out / png).stat().st_size > 10_000 and f"![{png[:-4]}]({png})" in summary
 
+
+def test_an_ssp_run_owns_its_folder_like_a_scenario_file(fig6_ssp, ssp_and_toml_runs, tmp_path):
+    """Another file's folder is refused without --force (exit 2, nothing changed), in both directions;
+    with --force the archive's run replaces the results and owns the folder."""
+    import shutil
+
+    toml_out, ssp_out = tmp_path / "toml", tmp_path / "ssp"
+    shutil.copytree(ssp_and_toml_runs["toml"], toml_out)
+    shutil.copytree(ssp_and_toml_runs["ssp"], ssp_out)
+    before = {p.name: p.read_bytes() for p in toml_out.iterdir() if p.is_file()}
+    proc = _cli("run", str(fig6_ssp), "--out", str(toml_out), "--no-progress")
+    assert proc.returncode == 2, proc.stderr
+    assert (f"{toml_out} holds the results of another scenario file "
+            f"({ssp_and_toml_runs['scenario'].resolve()})") in proc.stderr and "--force" in proc.stderr
+    assert {p.name: p.read_bytes() for p in toml_out.iterdir() if p.is_file()} == before
+    proc = _cli("run", str(ssp_and_toml_runs["scenario"]), "--out", str(ssp_out), "--no-progress")
+    assert proc.returncode == 2 and f"holds the results of another SSP archive ({fig6_ssp.resolve()})" in proc.stderr
+
+    proc = _cli("run", str(fig6_ssp), "--out", str(toml_out), "--no-progress", "--force")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((toml_out / ".robopid-run.json").read_text())["scenario_file"] == str(fig6_ssp.resolve())
+    assert (toml_out / "results.csv").read_bytes() == before["results.csv"]  # the same rows, rewritten
+    assert "SSP archive:" in (toml_out / "summary.md").read_text()
+    proc = _cli("run", str(ssp_and_toml_runs["scenario"]), "--out", str(toml_out), "--no-progress")
+    assert proc.returncode == 2 and "another SSP archive" in proc.stderr  # it is the archive's folder now
+
+
+def test_resume_keeps_a_completed_ssp_run_and_refuses_another_archive_version(fig6_ssp, ssp_and_toml_runs, tmp_path):
+    import shutil
+
+    out = tmp_path / "ssp"
+    shutil.copytree(ssp_and_toml_runs["ssp"], out)
+    variant = out / "variants" / "001-+10%.csv"
+    stamp = variant.stat().st_mtime_ns
+    results = (out / "results.csv").read_bytes()
+    proc = _cli("run", str(fig6_ssp), "--out", str(out), "--no-progress", "--resume", "--workers", "3")
+    assert proc.returncode == 0, proc.stderr
+    assert f"variant '+10%' already completed in {out} (--resume): skipped" in proc.stderr
+    assert variant.stat().st_mtime_ns == stamp  # not simulated again: its file is never rewritten
+    assert (out / "results.csv").read_bytes() == results
+    summary = (out / "summary.md").read_text()
+    assert "`+10%`: completed (previous run, resumed)" in summary and "Resumed (`--resume`)" in summary
+    assert [line for line in summary.splitlines() if line.startswith("| +10% |")] == [
+        line for line in (ssp_and_toml_runs["ssp"] / "summary.md").read_text().splitlines()
+        if line.startswith("| +10% |")]
+    # another version of the archive at the same path: --resume refuses, naming the folder
+    changed = tmp_path / "fig6.ssp"
+    shutil.copy(fig6_ssp, changed)
+    with zipfile.ZipFile(changed, "a") as z:
+        z.writestr("documentation/note.txt", "changed")
+    manifest = json.loads((out / ".robopid-run.json").read_text())
+    manifest["scenario_file"] = str(changed.resolve())
+    (out / ".robopid-run.json").write_text(json.dumps(manifest))
+    proc = _cli("run", str(changed), "--out", str(out), "--no-progress", "--resume")
+    assert proc.returncode == 2, proc.stderr
+    assert f"cannot resume in {out}: its results come from another version of this SSP archive" in proc.stderr
+    assert variant.stat().st_mtime_ns == stamp
+
+
+def test_job_from_system_rebuilds_an_equal_system(fig6_ssp, tmp_path):
+    """system_from_job(job_from_system(...)) == the System and Experiment given, through JSON: an
+    archive's System (connections with and without a linear transformation), with stimuli of
+    every plain kind, a step multiple, logging off and fmpy's zero start; and on a scenario's
+    System the job equals variant_job's (a second code path), but for the stimuli's TOML keys."""
+    import dataclasses
+
+    from robopid.cosim.algorithm import CouplingScheme
+    from robopid.cosim.master import System
+    from robopid.cosim.stimuli import Constant, GaussianNoise, Ramp, Sine, Step, Table
+    from robopid.interop.ssp import read_ssp
+    from robopid.runs import build_system, job_from_system, system_from_job, variant_job
+    from robopid.scenario import load_scenario, resolve_scenario
+
+    ssp = read_ssp(fig6_ssp)
+    assert ssp.experiment.start_inputs == "propagated"  # the reader's default (fmpy's "zero" is opt-in)
+    by_dest = {c.destination: c for c in ssp.system.connections}
+    gain = dataclasses.replace(by_dest["controller.q[1]"], gain=2.0, offset=-0.25)
+    connections = [gain if c.destination == "controller.q[1]" else c for c in ssp.system.connections]
+    components = [dataclasses.replace(c, step_multiple=2, logging_on=False) if c.name == "controller" else c
+                  for c in ssp.system.components]
+    stimuli = [("plant.tau_dist[2]", Step(2.0, 0.0, 1.5)), ("plant.tau_dist[2]", Sine(0.1, 3.0, 0.5, 0.01)),
+               ("plant.tau_dist[3]", Ramp(slope=0.5, start_s=1.0, offset=0.1, stop_s=2.0)),
+               ("plant.tau_dist[3]", Table((0.0, 1.0, 2.0), (0.0, 0.5, -0.5), "previous")),
+               ("plant.tau_dist[3]", Constant(0.25)),
+               ("plant.tau_dist[3]", GaussianNoise(1e-3, cutoff_hz=10.0, seed=7, filter="butterworth", order=3))]
+    system = System(components, connections, stimuli)
+    experiment = dataclasses.replace(ssp.experiment, scheme=CouplingScheme.JACOBI, start_inputs="zero")
+    job = job_from_system(system, experiment, ssp.variant, ssp.record, ssp.record_every)
+    assert json.loads(json.dumps(job)) == job  # plain JSON data
+    rebuilt, rebuilt_experiment = system_from_job(json.loads(json.dumps(job)))
+    assert rebuilt_experiment == experiment
+    assert list(rebuilt.components) == list(system.components)
+    assert [c.step_multiple for c in rebuilt.components] == [c.step_multiple for c in system.components]
+    assert list(rebuilt.connections) == connections
+    assert {(c.gain, c.offset) for c in rebuilt.connections if c.destination == "controller.q[1]"} == {(2.0, -0.25)}
+    assert rebuilt.stimulus_list() == system.stimulus_list()
+    assert job["record"] == list(ssp.record) and job["record_every"] == ssp.record_every == 2
+    # the defaults leave no trace: the job of a default experiment has variant_job's keys only
+    plain = job_from_system(ssp.system, ssp.experiment, ssp.variant, None)
+    assert "start_inputs" not in plain["experiment"] and all("logging_on" not in c for c in plain["components"])
+    assert plain["record"] is None and system_from_job(plain)[1] == ssp.experiment
+
+    resolved = resolve_scenario(load_scenario(FIG6))
+    for label in ("nominal", "+10%"):
+        expected = variant_job(resolved, label)
+        built = job_from_system(*build_system(resolved, label), label, resolved.record,
+                                resolved.scenario.record.every)
+        for stimulus in expected["stimuli"]:
+            stimulus["key"] = None
+        assert built == expected, label
 
 def test_noise_stimulus_and_unknown_variant_are_refused(tmp_path):
     from robopid.interop.ssp import SspError, export_ssp

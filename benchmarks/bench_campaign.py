@@ -57,6 +57,37 @@ def run_once(path: Path, out: Path, executor: str, workers: int) -> dict:
             "table": report.table.read_bytes()}
 
 
+_BUSY = "import time; t = time.perf_counter(); x = 0\nfor i in range(12_000_000): x += i * i\nprint(time.perf_counter() - t)"
+
+
+def machine_speedup() -> float:
+    """How much faster 2 processes of pure CPU work finish than one after the other, on this
+    machine now (2.0 on two free cores): the ceiling of (b)."""
+    import subprocess
+
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", _BUSY], check=True, capture_output=True)
+    one = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen([sys.executable, "-c", _BUSY], stdout=subprocess.DEVNULL) for _ in range(2)]
+    for proc in procs:
+        proc.wait()
+    two = time.perf_counter() - t0
+    return 2 * one / two
+
+
+def start_cost_s(executor: str, workers: int, job: dict) -> float:
+    """Wall time of starting a pool and running one 10-step job on each worker, then closing it:
+    the fixed cost of an executor (processes, imports, FMU loading, cluster start)."""
+    from robopid.campaign.runner import TASK
+    from robopid.runs.pool import make_pool
+
+    t0 = time.perf_counter()
+    with make_pool(executor, workers, TASK) as pool:
+        pool.run([job] * workers, lambda result: None)
+    return time.perf_counter() - t0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=1)
@@ -72,6 +103,16 @@ def main() -> int:
         (tmp / "fig6.toml").write_text(scenario)
         path = tmp / "grid.toml"
         path.write_text(CAMPAIGN.format(scenario="fig6.toml"))
+        from robopid.campaign import campaign_job, load_campaign, run_points
+        from robopid.campaign.measure import measure_spec
+
+        campaign = load_campaign(path)
+        short = campaign_job(campaign, run_points(campaign)[0])
+        short["experiment"]["stop"] = 10 * short["experiment"]["step"]
+        short["measure"] = measure_spec(campaign.resolved.scenario.metrics, 1e3)
+        short["measure"]["reference"] = None
+        starts = {case: start_cost_s(*case, short) for case in [("local", 2), ("dask", 2)]}
+        capacity = machine_speedup()
         cases = [("local", 1), ("local", 2), ("dask", 2)]
         measured: dict = {case: [] for case in cases}
         tables = {}
@@ -96,9 +137,12 @@ def main() -> int:
         print(f"(a) per-run efficiency on 1 worker: stepping {stepping_per_run * 1e3:.0f} ms / wall "
               f"{wall_per_run_1 * 1e3:.0f} ms per run = {efficiency:.2f}  (target >= 0.8)")
         print(f"(b) speed-up 1 -> 2 local workers: {med[('local', 1)]:.2f} s / {med[('local', 2)]:.2f} s = "
-              f"{speedup:.2f}x  (target >= 1.8x)")
+              f"{speedup:.2f}x  (target >= 1.8x); this machine now runs 2 processes of pure CPU work "
+              f"{capacity:.2f}x as fast as one (the ceiling), so the pool reaches {speedup / capacity:.0%} of it")
+        steady = (med[("dask", 2)] - starts[("dask", 2)]) / (med[("local", 2)] - starts[("local", 2)])
         print(f"(c) Dask 2 workers / local 2 workers: {med[('dask', 2)]:.2f} s / {med[('local', 2)]:.2f} s = "
-              f"{dask_ratio:.2f}x  (target <= 1.15x)")
+              f"{dask_ratio:.2f}x  (target <= 1.15x); start-up (pool + one short job per worker): "
+              f"Dask {starts[('dask', 2)]:.2f} s, local {starts[('local', 2)]:.2f} s; without it {steady:.2f}x")
         print(f"(d) model T(N) = T_start + R (t_run + t_over) / N + R t_sched: t_run = {stepping_per_run * 1e3:.0f} ms, "
               f"t_over = {overhead_per_run * 1e3:.0f} ms per run (pool start spread over {runs} runs, JSON, "
               f"reset, metrics, table), t_sched ~ {sched_per_run * 1e3:.1f} ms per run (Dask's extra cost per "

@@ -112,17 +112,19 @@ def main() -> int:
         short["measure"] = measure_spec(campaign.resolved.scenario.metrics, 1e3)
         short["measure"]["reference"] = None
         starts = {case: start_cost_s(*case, short) for case in [("local", 2), ("dask", 2)]}
-        capacity = machine_speedup()
+        capacities = []
         cases = [("local", 1), ("local", 2), ("dask", 2)]
         measured: dict = {case: [] for case in cases}
         tables = {}
         for repeat in range(args.repeats):
+            capacities.append(machine_speedup())
             for executor, workers in cases:
                 result = run_once(path, tmp / f"out-{executor}-{workers}", executor, workers)
                 measured[(executor, workers)].append(result)
                 tables[(executor, workers)] = result["table"]
                 print(f"  repeat {repeat + 1}: {executor} × {workers}: {result['wall_s']:.2f} s for "
                       f"{result['runs']} runs (stepping {result['stepping_s']:.2f} s in all)", flush=True)
+        capacity = statistics.median(capacities)
         identical = len(set(tables.values())) == 1
         med = {case: statistics.median(r["wall_s"] for r in rs) for case, rs in measured.items()}
         runs = measured[cases[0]][0]["runs"]
@@ -132,7 +134,9 @@ def main() -> int:
         speedup = med[("local", 1)] / med[("local", 2)]
         dask_ratio = med[("dask", 2)] / med[("local", 2)]
         overhead_per_run = wall_per_run_1 - stepping_per_run
-        sched_per_run = max(0.0, (med[("dask", 2)] - med[("local", 2)]) / runs * 2)
+        # Dask's extra cost per run once both pools run: the steady-state difference, per worker-run
+        sched_per_run = max(0.0, ((med[("dask", 2)] - starts[("dask", 2)]) - (med[("local", 2)] - starts[("local", 2)]))
+                            / runs * 2)
         print(f"runs: {runs} of 5,000 macro steps; medians of {args.repeats} repeat(s); tables identical: {identical}")
         print(f"(a) per-run efficiency on 1 worker: stepping {stepping_per_run * 1e3:.0f} ms / wall "
               f"{wall_per_run_1 * 1e3:.0f} ms per run = {efficiency:.2f}  (target >= 0.8)")

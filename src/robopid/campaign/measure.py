@@ -13,6 +13,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from robopid.runs.jobs import _plain
+
 __all__ = ["simulate_and_measure", "measure_spec", "measure", "AGGREGATE_METRICS", "PER_JOINT_METRICS",
            "STATUSES"]
 
@@ -35,14 +37,6 @@ AGGREGATE_METRICS = {
 }
 #: Per-joint metrics also kept as columns ``name[j]``.
 PER_JOINT_METRICS = ("overshoot_pct", "settling_time_s")
-
-
-def _plain(value):
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
 
 
 def measure_spec(metrics_spec, divergence_bound: float, keep_trace: bool = False) -> dict:

@@ -357,3 +357,27 @@ def test_a_map_cell_holds_the_worst_of_its_runs():
 
     ci = binomtest(1, 4).proportion_ci(method="wilson")
     assert (low, high) == (ci.low, ci.high)
+
+
+SHIPPED_CAMPAIGNS = {"lambda_mass_map.toml": 90, "mass_monte_carlo.toml": 300}
+
+
+@pytest.mark.parametrize("name, runs", SHIPPED_CAMPAIGNS.items())
+def test_the_shipped_campaigns_load_and_run_their_first_point(neuroarm3_fmus, tmp_path, name, runs):
+    from robopid.campaign.measure import measure_spec, simulate_and_measure
+
+    root = Path(__file__).resolve().parents[1] / "campaigns"
+    scenario = (root / "neuroarm3_step.toml").read_text()
+    for kind in ("plant", "controller"):
+        scenario = scenario.replace(f"../fmus/NeuroArm3{kind.capitalize()}.fmu", str(neuroarm3_fmus[kind]))
+    (tmp_path / "neuroarm3_step.toml").write_text(scenario)
+    (tmp_path / name).write_text((root / name).read_text())
+    campaign = load_campaign(tmp_path / name)
+    points = run_points(campaign)
+    assert len(points) == runs
+    from robopid.campaign import campaign_job
+
+    job = campaign_job(campaign, points[0])
+    job["measure"] = measure_spec(campaign.resolved.scenario.metrics, campaign.metrics.divergence_bound)
+    row, arrays = simulate_and_measure(job)
+    assert row["status"] == "done" and arrays is None and 0 <= row["overshoot_pct"] < 5

@@ -236,21 +236,24 @@ def slow_campaign(neuroarm3_fmus, tmp_path_factory):
     return path, fresh.table.read_bytes()
 
 
-def test_resume_after_sigint_completes_the_table_with_no_duplicates(slow_campaign, tmp_path):
+@pytest.mark.parametrize("signal_number, code, name", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
+def test_resume_after_a_signal_completes_the_table_with_no_duplicates(slow_campaign, tmp_path, signal_number, code,
+                                                                      name):
     path, reference = slow_campaign
     out, scratch = tmp_path / "out", tmp_path / "scratch"
     scratch.mkdir()
     proc = _start(path, out, scratch, "--workers", "2")
     try:
         assert _wait(lambda: _data_rows(out / "runs.csv") >= 2), "no run finished"
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal_number)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    assert proc.returncode == 130, stderr
-    assert "interrupted (SIGINT)" in stderr and "Traceback" not in stderr
+    assert proc.returncode == code, stderr
+    assert f"interrupted ({name})" in stderr and "Traceback" not in stderr
+    assert f"**Interrupted ({name})**" in (out / "summary.md").read_text()
     kept = table_rows(out / "runs.csv")
     assert 2 <= len(kept) < 12 and [int(r["index"]) for r in kept] == sorted({int(r["index"]) for r in kept})
     assert list(scratch.iterdir()) == [] and _campaign_processes(str(scratch)) == []

@@ -5,7 +5,9 @@
 The grid is λ (8 values, 0.08-0.5 s) × a common plant mass factor (8 values, 0.8-1.5) over the
 paper's Fig. 6 scenario (NeuroArm-3, 5,000 macro steps of 1 ms). It is run side by side, in one
 process, with the local executor on 1 and on 2 workers and with Dask (a LocalCluster of 2 worker
-processes), ``--repeats`` times each, alternating. Printed, as medians:
+processes), ``--repeats`` times each, in a rotating order. Ratios are taken within a repeat (its
+cases run back to back) and their median printed: the shared machine's speed drifts between
+repeats much more than within one. Printed:
 
 (a) the per-run efficiency: stepping time ÷ wall time per run on one worker (target ≥ 0.8). The
     stepping time of a run is the master's step loop alone (from the end of initialization to
@@ -118,7 +120,7 @@ def main() -> int:
         tables = {}
         for repeat in range(args.repeats):
             capacities.append(machine_speedup())
-            for executor, workers in cases:
+            for executor, workers in cases[repeat % 3:] + cases[:repeat % 3]:  # rotate the order
                 result = run_once(path, tmp / f"out-{executor}-{workers}", executor, workers)
                 measured[(executor, workers)].append(result)
                 tables[(executor, workers)] = result["table"]
@@ -131,8 +133,12 @@ def main() -> int:
         stepping_per_run = statistics.median(r["stepping_s"] for r in measured[("local", 1)]) / runs
         wall_per_run_1 = med[("local", 1)] / runs
         efficiency = stepping_per_run / wall_per_run_1
-        speedup = med[("local", 1)] / med[("local", 2)]
-        dask_ratio = med[("dask", 2)] / med[("local", 2)]
+        # ratios within each repeat (its cases ran back to back), then their median: the machine's
+        # speed drifts between repeats (shared cores), much less within one
+        speedup = statistics.median(a["wall_s"] / b["wall_s"] for a, b in zip(measured[("local", 1)],
+                                                                              measured[("local", 2)]))
+        dask_ratio = statistics.median(a["wall_s"] / b["wall_s"] for a, b in zip(measured[("dask", 2)],
+                                                                                 measured[("local", 2)]))
         overhead_per_run = wall_per_run_1 - stepping_per_run
         # Dask's extra cost per run once both pools run: the steady-state difference, per worker-run
         sched_per_run = max(0.0, ((med[("dask", 2)] - starts[("dask", 2)]) - (med[("local", 2)] - starts[("local", 2)]))
@@ -140,12 +146,12 @@ def main() -> int:
         print(f"runs: {runs} of 5,000 macro steps; medians of {args.repeats} repeat(s); tables identical: {identical}")
         print(f"(a) per-run efficiency on 1 worker: stepping {stepping_per_run * 1e3:.0f} ms / wall "
               f"{wall_per_run_1 * 1e3:.0f} ms per run = {efficiency:.2f}  (target >= 0.8)")
-        print(f"(b) speed-up 1 -> 2 local workers: {med[('local', 1)]:.2f} s / {med[('local', 2)]:.2f} s = "
-              f"{speedup:.2f}x  (target >= 1.8x); this machine now runs 2 processes of pure CPU work "
+        print(f"(b) speed-up 1 -> 2 local workers (median of the repeats' ratios; median walls "
+              f"{med[('local', 1)]:.2f} s, {med[('local', 2)]:.2f} s): {speedup:.2f}x  (target >= 1.8x); this machine now runs 2 processes of pure CPU work "
               f"{capacity:.2f}x as fast as one (the ceiling), so the pool reaches {speedup / capacity:.0%} of it")
         steady = (med[("dask", 2)] - starts[("dask", 2)]) / (med[("local", 2)] - starts[("local", 2)])
-        print(f"(c) Dask 2 workers / local 2 workers: {med[('dask', 2)]:.2f} s / {med[('local', 2)]:.2f} s = "
-              f"{dask_ratio:.2f}x  (target <= 1.15x); start-up (pool + one short job per worker): "
+        print(f"(c) Dask 2 workers / local 2 workers (median of the repeats' ratios; median walls "
+              f"{med[('dask', 2)]:.2f} s, {med[('local', 2)]:.2f} s): {dask_ratio:.2f}x  (target <= 1.15x); start-up (pool + one short job per worker): "
               f"Dask {starts[('dask', 2)]:.2f} s, local {starts[('local', 2)]:.2f} s; without it {steady:.2f}x")
         print(f"(d) model T(N) = T_start + R (t_run + t_over) / N + R t_sched: t_run = {stepping_per_run * 1e3:.0f} ms, "
               f"t_over = {overhead_per_run * 1e3:.0f} ms per run (pool start spread over {runs} runs, JSON, "

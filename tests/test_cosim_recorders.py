@@ -1,4 +1,4 @@
-"""Results table and the results CSV (contract of ARCHITECTURE.md, atomic write)."""
+"""Results table and the results CSV (contract of docs/architecture.md, atomic write)."""
 
 from __future__ import annotations
 

@@ -135,7 +135,7 @@ def test_shipped_scenario_parses_and_resolves_against_contract_fmus(path, fmus):
     load_scenario(path)  # as shipped (FMUs may be absent)
     copy = fmus / "scenarios" / path.name
     shutil.copy(path, copy)
-    scenario = load_scenario(copy)  # checked against FMUs with the ARCHITECTURE.md variable names
+    scenario = load_scenario(copy)  # checked against FMUs with the docs/architecture.md variable names
     resolved = resolve_scenario(scenario)
     n = 6 if path.stem == "neuroarm6" else 3
     conns = {(c.source, c.destination) for c in resolved.connections}

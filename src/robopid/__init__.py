@@ -1,6 +1,6 @@
 """robopid: robust λ-tuned PID / computed-torque control of robot manipulators.
 
-Public API (see ARCHITECTURE.md):
+Public API (see docs/architecture.md):
 
     robot = robopid.load_robot("neuroarm3")
     gains = robopid.lambda_tuning(0.5)

@@ -110,7 +110,7 @@ def _check_joints(joint_names, joint_types):
 
 
 def plant_variables(joint_names, joint_types, gravity=(0.0, 0.0, -9.81)) -> list:
-    """The plant FMU's variables for a chain with these joints (ARCHITECTURE.md contract).
+    """The plant FMU's variables for a chain with these joints (docs/architecture.md contract).
 
     Parameters:
         joint_names: n joint names (used in descriptions).
@@ -189,7 +189,7 @@ def plant_variables(joint_names, joint_types, gravity=(0.0, 0.0, -9.81)) -> list
 
 
 def controller_variables(joint_names, joint_types, tau_max=None) -> list:
-    """The controller FMU's variables (ARCHITECTURE.md contract).
+    """The controller FMU's variables (docs/architecture.md contract).
 
     Parameters:
         joint_names, joint_types: as in :func:`plant_variables`.

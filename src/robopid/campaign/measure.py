@@ -60,11 +60,9 @@ def _per_joint(value):
 
 def _joint_columns(names, prefix: str) -> dict[int, int]:
     """{joint index: column index} of ``prefix[j]`` among the recorded ``names``."""
-    found = {}
-    for k, name in enumerate(names):
-        if name.startswith(prefix + "[") and name.endswith("]") and name[len(prefix) + 1:-1].isdigit():
-            found[int(name[len(prefix) + 1:-1])] = k
-    return dict(sorted(found.items()))
+    from robopid.metrics import joint_columns
+
+    return {j: names.index(f"{prefix}[{j}]") for j in joint_columns(names, prefix)}
 
 
 def _number(x) -> float | None:
@@ -147,11 +145,10 @@ def simulate_and_measure(job: Mapping, cache=None):
 
     spec = job["measure"]
     system, experiment = system_from_job(job)
-    kwargs = {"instances": cache} if cache is not None else {}
     clock = _SteppingClock()
     try:
         results = simulate(system, experiment, record=job["record"], record_every=job["record_every"],
-                           observers=[clock], **kwargs)
+                           observers=[clock], instances=cache)
     except CosimError as exc:
         partial = exc.partial_results
         status = "diverged" if exc.function == "fmi2DoStep" else "failed"

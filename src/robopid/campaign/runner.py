@@ -75,9 +75,7 @@ def _sha256(path: Path) -> str:
 def table_columns(campaign, points, joints) -> list[str]:
     """The run table's columns: index, label, sample, seed, the varied values, status, the
     analysis (λ, h, Ms, Mn), the metrics, the per-joint metrics, message."""
-    varied = []
-    for point in points[:1]:
-        varied = list(point.values)
+    varied = list(points[0].values) if points else []
     columns = ["index", "label", "sample", "seed", *varied, "status", "unstable", "lambda_s", "step_s",
                "ms_sampled", "ms_ideal", "mn", *AGGREGATE_METRICS, "settled"]
     columns += [f"{name}[{j}]" for name in PER_JOINT_METRICS for j in joints]
@@ -112,7 +110,7 @@ class _Figures:
             self.cache[(lam, h)] = loop_figures(lam, h)
         figures = self.cache[(lam, h)]
         return {"lambda_s": lam, "step_s": h, "ms_sampled": figures["ms"], "ms_ideal": figures["ms_ideal"],
-                "mn": figures["mn"], "analysis_unstable": not math.isfinite(figures["ms"])}
+                "mn": figures["mn"]}
 
 
 def _refuse(campaign, message: str):
@@ -227,8 +225,6 @@ def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, sch
     from robopid.runs.executors import default_workers
     from robopid.runs.pool import make_pool
 
-    from . import campaign_job
-
     started = time.perf_counter()
     resolved = campaign.resolved
     joints = _joints(resolved)
@@ -253,30 +249,25 @@ def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, sch
         print(f"robopid campaign: {len(kept)} of {len(points)} runs already in {table.path} (--resume): skipped",
               file=sys.stderr, flush=True)
     workers = workers or default_workers()
-    spec = resolved.scenario.metrics
-    bound = campaign.metrics.divergence_bound
     todo = [p for p in points if p.index not in kept]
-    jobs = []
-    for point in todo:
-        job = campaign_job(campaign, point)
-        job["measure"] = measure_spec(spec, bound)
-        jobs.append(job)
+    jobs = [_job(campaign, point) for point in todo]
     figures_of = _Figures()
     bar = _Bar(campaign.name, len(points), len(kept), progress)
     interrupted_by = None
     traces: dict = {}
-    stepping = [0.0]
+    stepping_s = 0.0
 
     def on_result(result) -> None:
+        nonlocal stepping_s
         point = todo[result.index]
         value = dict(result.value or {})
-        stepping[0] += float(value.get("stepping_wall_s") or 0.0)
+        stepping_s += float(value.get("stepping_wall_s") or 0.0)
         if result.status != "done":  # the worker died twice, or the task could not run
             value = {"status": "failed", "message": result.message}
         row = {"index": point.index, "label": point.label, "sample": point.sample, "seed": point.seed,
-               **{k: v for k, v in point.values.items()}, **figures_of(jobs[result.index]),
-               **{k: v for k, v in value.items() if k in columns}, "attempts": result.attempts}
-        row["unstable"] = row["status"] == "diverged" or bool(row.pop("analysis_unstable", False))
+               **point.values, **figures_of(jobs[result.index]), **value, "attempts": result.attempts}
+        # diverged, or the sampled loop is not stable by the analysis (Ms not finite)
+        row["unstable"] = row["status"] == "diverged" or ("ms_sampled" in row and not math.isfinite(row["ms_sampled"]))
         table.append({k: v for k, v in row.items() if k in columns})
         bar.update(row["status"])
 
@@ -285,7 +276,7 @@ def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, sch
             with make_pool(executor, workers, TASK, scheduler_address=scheduler_address) as pool:
                 if jobs:
                     pool.run(jobs, on_result)
-                traces = _keep_traces(campaign, points, table, pool, spec, bound)
+                traces = _keep_traces(campaign, points, table, pool)
     except KeyboardInterrupt as exc:
         interrupted_by = interrupts.as_run_interrupted(exc).signal_name
         print(f"robopid campaign: interrupted ({interrupted_by}); {table.path} holds the {len(table.rows)} finished "
@@ -295,10 +286,19 @@ def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, sch
         table.finish()
     report = _report(campaign, points, out_dir, table, traces, len(kept), interrupted_by,
                      time.perf_counter() - started, joints, figures)
-    return dataclasses.replace(report, stepping_time_s=stepping[0])
+    return dataclasses.replace(report, stepping_time_s=stepping_s)
 
 
-def _keep_traces(campaign, points, table: RunTable, pool, spec, bound) -> dict:
+def _job(campaign, point, keep_trace: bool = False) -> dict:
+    """The worker's job of a run point: the point's job (robopid.campaign.job) and what to measure."""
+    from . import campaign_job
+
+    job = campaign_job(campaign, point)
+    job["measure"] = measure_spec(campaign.resolved.scenario.metrics, campaign.metrics.divergence_bound, keep_trace)
+    return job
+
+
+def _keep_traces(campaign, points, table: RunTable, pool) -> dict:
     """Run again, with their signals kept, the runs ``[traces]`` selects (the worst ``keep_worst``
     finished runs by its metric, and the first diverged one); write ``traces/NNNN-label.csv``.
     A run's signals depend on its job only, so they are those of the run in the table.
@@ -307,17 +307,11 @@ def _keep_traces(campaign, points, table: RunTable, pool, spec, bound) -> dict:
     from robopid.results import write_results_csv
     from robopid.untrusted import safe_path_component
 
-    from . import campaign_job
-
     chosen = select_traces(table.rows, campaign.traces.by, campaign.traces.keep_worst)
     if not chosen:
         return {}
     by_index = {p.index: p for p in points}
-    jobs = []
-    for index in chosen:
-        job = campaign_job(campaign, by_index[index])
-        job["measure"] = measure_spec(spec, bound, keep_trace=True)
-        jobs.append(job)
+    jobs = [_job(campaign, by_index[index], keep_trace=True) for index in chosen]
     found: dict = {}
 
     def on_result(result) -> None:

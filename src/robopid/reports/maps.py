@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -189,9 +190,7 @@ def plot_maps(rows, x_axis, y_axis, out_png, *, units, limits: Mapping[str, floa
         grid = cell_grid(rows, x_name, x_values, y_name, y_values, key)
         worst = grid["worst"]
         shown = np.ma.masked_invalid(np.where(np.isinf(worst), np.nan, worst))
-        import matplotlib as mpl
-
-        cmap = mpl.colormaps["viridis"].with_extremes(bad="#d9d9d9")
+        cmap = colormaps["viridis"].with_extremes(bad="#d9d9d9")
         norm, extend = _colour_scale(shown, limits.get(key))
         mesh = ax.pcolormesh(xe, ye, shown, cmap=cmap, shading="flat", norm=norm)
         fig.colorbar(mesh, ax=ax, label=f"{label} ({unit}), worst of the cell", extend=extend)
@@ -240,6 +239,7 @@ def plot_curves(rows, axis, out_png, *, units, limits, title: str, dpi: int = 12
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 2)
     geometric = _is_geometric(values)
+    has_samples = any(r.get("sample") is not None for r in rows)
     for ax, (key, (label, unit)) in zip(axes.flat, MAP_METRICS.items()):
         worst, median, p95, unstable = [], [], [], []
         for v in values:
@@ -253,7 +253,7 @@ def plot_curves(rows, axis, out_png, *, units, limits, title: str, dpi: int = 12
             unstable.append(any(r.get("unstable") or r.get("status") == "diverged" for r in cell))
         x = np.asarray(values, dtype=float)
         ax.plot(x, np.where(np.isinf(worst), np.nan, worst), "o-", color="black", label="worst")
-        if any(len([r for r in rows if r.get("sample") is not None]) for _ in (0,)):
+        if has_samples:
             ax.plot(x, median, "s--", color="tab:blue", label="median")
             ax.plot(x, p95, "^--", color="tab:orange", label="P95")
         for xv, bad in zip(x, unstable):

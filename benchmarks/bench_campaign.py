@@ -13,7 +13,9 @@ repeats much more than within one. Printed:
     stepping time of a run is the master's step loop alone (from the end of initialization to
     the last step), measured in the worker; the wall time per run is the campaign's wall time
     (pool start, the runs, the table; no figures) divided by the number of runs;
-(b) the speed-up from 1 to 2 local workers (target ≥ 1.8× on this 2-core machine);
+(b) the speed-up from 1 to 2 local workers (target ≥ 1.8× on this 2-core machine), beside its
+    ceiling: the same runs in two bare processes (no pool) at once against one, which is below
+    2 when the two cores slow each other down;
 (c) Dask with 2 workers against the local executor with 2 (target ≤ 1.15× its wall time);
 (d) what these say about a cluster: the wall time's model T(N) = T_start + R·(t_run + t_over)/N
     + R·t_sched, with the per-run overhead t_over and the scheduler cost per task t_sched
@@ -24,6 +26,7 @@ The tables of all executors are checked byte-identical.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -78,6 +81,55 @@ def machine_speedup() -> float:
     return 2 * one / two
 
 
+_BARE_WORKER = """
+import json, sys, time
+from robopid.campaign.measure import simulate_and_measure
+from robopid.cosim.fmu import InstanceCache
+jobs = json.load(open(sys.argv[1]))
+with InstanceCache() as cache:
+    simulate_and_measure(jobs[0], cache)  # warm: imports, FMU loading and instantiation
+    print("ready", flush=True)
+    sys.stdin.readline()
+    t = time.perf_counter()
+    for job in jobs:
+        simulate_and_measure(job, cache)
+    print(time.perf_counter() - t, flush=True)
+"""
+
+
+def workload_ceiling(jobs: list, folder: Path) -> float:
+    """The speed-up of two workers with no pool at all: ``len(jobs)`` runs in one bare process
+    (warm, timed from the first run to the last) against two such processes running them at
+    the same moment (both warm first, then started together). On a machine whose two cores
+    slow each other down (shared caches, hyperthreads of one physical core) this is below
+    2 for the runs' own work, and it bounds (b) from above."""
+    import json
+    import subprocess
+
+    from robopid.runs.executors import SINGLE_THREAD_ENV
+
+    path = folder / "bare-jobs.json"
+    path.write_text(json.dumps(jobs))
+    env = {**os.environ, **SINGLE_THREAD_ENV, "PYTHONPATH": str(ROOT / "src")}
+
+    def timed(n: int) -> float:
+        procs = [subprocess.Popen([sys.executable, "-c", _BARE_WORKER, str(path)], stdin=subprocess.PIPE,
+                                  stdout=subprocess.PIPE, text=True, env=env) for _ in range(n)]
+        try:
+            for proc in procs:
+                assert proc.stdout.readline().strip() == "ready"
+            for proc in procs:
+                proc.stdin.write("go\n")
+                proc.stdin.flush()
+            return max(float(proc.stdout.readline()) for proc in procs)
+        finally:
+            for proc in procs:
+                proc.stdin.close()
+                proc.wait()
+
+    return 2 * timed(1) / timed(2)
+
+
 def start_cost_s(executor: str, workers: int, job: dict) -> float:
     """Wall time of starting a pool and running one 10-step job on each worker, then closing it:
     the fixed cost of an executor (processes, imports, FMU loading, cluster start)."""
@@ -88,6 +140,19 @@ def start_cost_s(executor: str, workers: int, job: dict) -> float:
     with make_pool(executor, workers, TASK) as pool:
         pool.run([job] * workers, lambda result: None)
     return time.perf_counter() - t0
+
+
+def per_job_cost_s(executor: str, jobs: int = 200) -> float:
+    """Wall time per job of a pool of one worker running jobs that do nothing
+    (``robopid.runs.pool:echo_job``), warm: the executor's own cost per run (the job's transfer,
+    the reply, for Dask the scheduler's round trips), without any FMU."""
+    from robopid.runs.pool import make_pool
+
+    with make_pool(executor, 1, "robopid.runs.pool:echo_job") as pool:
+        pool.run([{"i": 0}], lambda result: None)
+        t0 = time.perf_counter()
+        pool.run([{"i": i} for i in range(jobs)], lambda result: None)
+        return (time.perf_counter() - t0) / jobs
 
 
 def main() -> int:
@@ -114,12 +179,19 @@ def main() -> int:
         short["measure"] = measure_spec(campaign.resolved.scenario.metrics, 1e3)
         short["measure"]["reference"] = None
         starts = {case: start_cost_s(*case, short) for case in [("local", 2), ("dask", 2)]}
-        capacities = []
+        job_cost = {executor: per_job_cost_s(executor) for executor in ("local", "dask")}
+        bare_jobs = []
+        for point in run_points(campaign)[::8]:  # 8 runs across the grid
+            job = campaign_job(campaign, point)
+            job["measure"] = measure_spec(campaign.resolved.scenario.metrics, 1e3)
+            bare_jobs.append(job)
+        capacities, ceilings = [], []
         cases = [("local", 1), ("local", 2), ("dask", 2)]
         measured: dict = {case: [] for case in cases}
         tables = {}
         for repeat in range(args.repeats):
             capacities.append(machine_speedup())
+            ceilings.append(workload_ceiling(bare_jobs, tmp))
             for executor, workers in cases[repeat % 3:] + cases[:repeat % 3]:  # rotate the order
                 result = run_once(path, tmp / f"out-{executor}-{workers}", executor, workers)
                 measured[(executor, workers)].append(result)
@@ -127,6 +199,7 @@ def main() -> int:
                 print(f"  repeat {repeat + 1}: {executor} × {workers}: {result['wall_s']:.2f} s for "
                       f"{result['runs']} runs (stepping {result['stepping_s']:.2f} s in all)", flush=True)
         capacity = statistics.median(capacities)
+        ceiling = statistics.median(ceilings)
         identical = len(set(tables.values())) == 1
         med = {case: statistics.median(r["wall_s"] for r in rs) for case, rs in measured.items()}
         runs = measured[cases[0]][0]["runs"]
@@ -140,23 +213,31 @@ def main() -> int:
         dask_ratio = statistics.median(a["wall_s"] / b["wall_s"] for a, b in zip(measured[("dask", 2)],
                                                                                  measured[("local", 2)]))
         overhead_per_run = wall_per_run_1 - stepping_per_run
-        # Dask's extra cost per run once both pools run: the steady-state difference, per worker-run
-        sched_per_run = max(0.0, ((med[("dask", 2)] - starts[("dask", 2)]) - (med[("local", 2)] - starts[("local", 2)]))
-                            / runs * 2)
+        # Dask's extra cost per run: the difference of the executors' cost per empty job
+        sched_per_run = max(0.0, job_cost["dask"] - job_cost["local"])
         print(f"runs: {runs} of 5,000 macro steps; medians of {args.repeats} repeat(s); tables identical: {identical}")
         print(f"(a) per-run efficiency on 1 worker: stepping {stepping_per_run * 1e3:.0f} ms / wall "
               f"{wall_per_run_1 * 1e3:.0f} ms per run = {efficiency:.2f}  (target >= 0.8)")
-        print(f"(b) speed-up 1 -> 2 local workers (median of the repeats' ratios; median walls "
-              f"{med[('local', 1)]:.2f} s, {med[('local', 2)]:.2f} s): {speedup:.2f}x  (target >= 1.8x); this machine now runs 2 processes of pure CPU work "
-              f"{capacity:.2f}x as fast as one (the ceiling), so the pool reaches {speedup / capacity:.0%} of it")
-        steady = (med[("dask", 2)] - starts[("dask", 2)]) / (med[("local", 2)] - starts[("local", 2)])
-        print(f"(c) Dask 2 workers / local 2 workers (median of the repeats' ratios; median walls "
-              f"{med[('dask', 2)]:.2f} s, {med[('local', 2)]:.2f} s): {dask_ratio:.2f}x  (target <= 1.15x); start-up (pool + one short job per worker): "
-              f"Dask {starts[('dask', 2)]:.2f} s, local {starts[('local', 2)]:.2f} s; without it {steady:.2f}x")
+        per_repeat_b = ", ".join(f"{a['wall_s'] / b['wall_s']:.2f}" for a, b in zip(measured[("local", 1)],
+                                                                                   measured[("local", 2)]))
+        print(f"(b) speed-up 1 -> 2 local workers (median of the repeats' ratios {per_repeat_b}; median walls "
+              f"{med[('local', 1)]:.2f} s, {med[('local', 2)]:.2f} s): {speedup:.2f}x  (target >= 1.8x)")
+        print(f"    ceilings on this machine now: these runs' own work in two bare processes at once (no pool, "
+              f"warm, per repeat {', '.join(f'{c:.2f}' for c in ceilings)}): {ceiling:.2f}x, so the pool reaches "
+              f"{speedup / ceiling:.0%} of it; two processes of pure-Python arithmetic: {capacity:.2f}x")
+        steady = statistics.median((a["wall_s"] - starts[("dask", 2)]) / (b["wall_s"] - starts[("local", 2)])
+                                   for a, b in zip(measured[("dask", 2)], measured[("local", 2)]))
+        per_repeat = ", ".join(f"{a['wall_s'] / b['wall_s']:.2f}" for a, b in zip(measured[("dask", 2)],
+                                                                                 measured[("local", 2)]))
+        print(f"(c) Dask 2 workers / local 2 workers (median of the repeats' ratios {per_repeat}; median walls "
+              f"{med[('dask', 2)]:.2f} s, {med[('local', 2)]:.2f} s): {dask_ratio:.2f}x  (target <= 1.15x); start-up "
+              f"(pool + one short job per worker): Dask {starts[('dask', 2)]:.2f} s, local {starts[('local', 2)]:.2f} s; "
+              f"without it {steady:.2f}x; cost per empty job on one worker: Dask {job_cost['dask'] * 1e3:.1f} ms, "
+              f"local {job_cost['local'] * 1e3:.2f} ms")
         print(f"(d) model T(N) = T_start + R (t_run + t_over) / N + R t_sched: t_run = {stepping_per_run * 1e3:.0f} ms, "
               f"t_over = {overhead_per_run * 1e3:.0f} ms per run (pool start spread over {runs} runs, JSON, "
               f"reset, metrics, table), t_sched ~ {sched_per_run * 1e3:.1f} ms per run (Dask's extra cost per "
-              "task on 2 workers); for R runs on N cluster workers T(N) ~ R (t_run + t_over) / N until R t_sched "
+              "empty job, its round trips through the scheduler: an upper bound of the scheduler's share); for R runs on N cluster workers T(N) ~ R (t_run + t_over) / N until R t_sched "
               "(the scheduler is one process) dominates, i.e. up to N ~ (t_run + t_over) / t_sched workers = "
               f"{(stepping_per_run + overhead_per_run) / sched_per_run if sched_per_run > 0 else float('inf'):.0f}")
         return 0 if identical else 1

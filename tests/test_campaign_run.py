@@ -345,7 +345,7 @@ def test_a_lambda_by_step_map_flags_the_runs_the_analysis_says_are_unstable(neur
 
 
 def test_a_map_cell_holds_the_worst_of_its_runs():
-    from robopid.reports.maps import cell_grid, percentiles, unstable_fraction
+    from robopid.reports.campaign_stats import cell_grid, percentiles, unstable_fraction
 
     rows = [{"x": 1.0, "y": 2.0, "v": 3.0, "status": "done"}, {"x": 1.0, "y": 2.0, "v": 5.0, "status": "done"},
             {"x": 2.0, "y": 2.0, "v": None, "status": "done"},  # no value (not settled): worst of all

@@ -253,6 +253,17 @@ def test_dask_pool_gives_the_rows_of_simulate_inline(dask_pool, arm_jobs):
             assert_rows_equal(result, expected[jobs.index(order[index])])
 
 
+def test_the_local_clusters_workers_run_without_the_profiler_and_slow_ticks(dask_pool):
+    """The pool's own cluster gets QUIET_WORKER_CONFIG (the nannies hand it to the workers)."""
+    from robopid.runs.dask_pool import QUIET_WORKER_CONFIG, worker_settings
+
+    settings = dask_pool._client.run(worker_settings)
+    assert len(settings) == 2
+    for got in settings.values():
+        assert got.pop("profiler running") is False
+        assert got == QUIET_WORKER_CONFIG
+
+
 def test_dask_pool_retries_a_job_whose_worker_died_once(dask_pool, tmp_path):
     dask_pool.task = "pool_tasks:die"
     try:
@@ -273,7 +284,10 @@ def test_dask_pool_on_a_scheduler_and_workers_started_by_hand(arm_jobs, tmp_path
     jobs, expected = arm_jobs
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
+    from robopid.runs.dask_pool import QUIET_WORKER_CONFIG, quiet_worker_env, worker_settings
+
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), str(HERE)]), TMPDIR=str(tmp_path))
+    worker_env = {**env, **quiet_worker_env()}  # as docs/campaigns.md tells a cluster's workers
     started = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
                                  "--port", str(port), "--no-dashboard"], env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
@@ -284,7 +298,7 @@ def test_dask_pool_on_a_scheduler_and_workers_started_by_hand(arm_jobs, tmp_path
             folder.mkdir()
             started.append(subprocess.Popen(
                 [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "1",
-                 "--no-dashboard", "--local-directory", str(folder)], env=env,
+                 "--no-dashboard", "--local-directory", str(folder)], env=worker_env,
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with make_pool("dask", 2, "robopid.runs.pool:simulate_job", scheduler_address=address) as pool:
             deadline = time.monotonic() + 120
@@ -293,8 +307,11 @@ def test_dask_pool_on_a_scheduler_and_workers_started_by_hand(arm_jobs, tmp_path
                 time.sleep(0.2)
             family = [p for proc in started for p in psutil.Process(proc.pid).children(recursive=True)]
             got = run_all(pool, jobs)
+            settings = pool._client.run(worker_settings)
         for index, result in got.items():
             assert_rows_equal(result, expected[index])
+        assert [s.pop("profiler running") for s in settings.values()] == [False, False]
+        assert list(settings.values()) == [QUIET_WORKER_CONFIG] * 2
     finally:
         for proc in started[::-1]:
             proc.terminate()

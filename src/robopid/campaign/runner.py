@@ -93,23 +93,57 @@ def _joints(resolved) -> list[int]:
 
 
 class _Figures:
-    """λ, h, Ms and Mn of a job, computed once per (λ, h)."""
+    """λ, h, Ms and Mn of a job, computed once per (λ, h).
+
+    :meth:`prefetch` computes them for a list of jobs in a background thread, while the pool's
+    workers start (the analysis imports scipy.optimize, about a second, which would otherwise
+    take a core from the workers when the first run ends). A figure the thread has not made (or
+    could not: the error is raised here) is computed in the calling thread.
+    """
 
     def __init__(self):
         self.cache: dict = {}
+        self._thread = None
 
-    def __call__(self, job) -> dict:
-        from robopid.profiles.robot_pid import controller_lambda, loop_figures
+    @staticmethod
+    def _key(job):
+        from robopid.profiles.robot_pid import controller_lambda
 
         component, lam = controller_lambda(job)
         if component is None:
-            return {}
+            return None
         multiple = next(int(c["step_multiple"]) for c in job["components"] if c["name"] == component)
-        h = float(job["experiment"]["step"]) * multiple
-        if (lam, h) not in self.cache:
-            self.cache[(lam, h)] = loop_figures(lam, h)
-        figures = self.cache[(lam, h)]
-        return {"lambda_s": lam, "step_s": h, "ms_sampled": figures["ms"], "ms_ideal": figures["ms_ideal"],
+        return lam, float(job["experiment"]["step"]) * multiple
+
+    def prefetch(self, jobs) -> None:
+        import threading
+
+        keys = list(dict.fromkeys(k for k in map(self._key, jobs) if k is not None))
+
+        def compute() -> None:
+            from robopid.profiles.robot_pid import loop_figures
+
+            for key in keys:
+                try:
+                    self.cache.setdefault(key, loop_figures(*key))
+                except Exception:  # noqa: BLE001 - raised again, in the caller's thread, by __call__
+                    return
+
+        self._thread = threading.Thread(target=compute, name="robopid-campaign-analysis", daemon=True)
+        self._thread.start()
+
+    def __call__(self, job) -> dict:
+        from robopid.profiles.robot_pid import loop_figures
+
+        key = self._key(job)
+        if key is None:
+            return {}
+        if key not in self.cache and self._thread is not None:
+            self._thread.join()
+        if key not in self.cache:
+            self.cache[key] = loop_figures(*key)
+        figures = self.cache[key]
+        return {"lambda_s": key[0], "step_s": key[1], "ms_sampled": figures["ms"], "ms_ideal": figures["ms_ideal"],
                 "mn": figures["mn"]}
 
 
@@ -252,6 +286,7 @@ def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, sch
     todo = [p for p in points if p.index not in kept]
     jobs = [_job(campaign, point) for point in todo]
     figures_of = _Figures()
+    figures_of.prefetch(jobs)
     bar = _Bar(campaign.name, len(points), len(kept), progress)
     interrupted_by = None
     traces: dict = {}
@@ -345,13 +380,14 @@ def select_traces(rows: dict, by: str, keep_worst: int) -> list[int]:
 def _report(campaign, points, out_dir, table, traces, resumed, interrupted_by, wall_time_s, joints,
             draw: bool = True) -> CampaignReport:
     from robopid.reports.campaign_summary import campaign_summary
-    from robopid.reports.maps import campaign_figures
 
     rows = [table.rows[p.index] for p in points if p.index in table.rows]
     counts = {status: sum(1 for r in rows if r.get("status") == status) for status in ("done", "diverged", "failed")}
     figures: list = []
     problems: list[str] = []
     if rows and interrupted_by is None and draw:
+        from robopid.reports.maps import campaign_figures  # matplotlib: only to draw
+
         figures, problems = campaign_figures(campaign, rows, traces, out_dir, joints)
     summary = out_dir / "summary.md"
     write_text_atomic(summary, campaign_summary(campaign, points, rows, counts, figures, problems, out_dir,

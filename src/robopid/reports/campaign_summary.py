@@ -7,7 +7,7 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from .maps import MAP_METRICS, grid_point_label, percentiles, unstable_fraction
+from .campaign_stats import MAP_METRICS, grid_point_label, percentiles, unstable_fraction
 
 __all__ = ["campaign_summary"]
 

@@ -42,7 +42,7 @@ from .pool import (
     load_task,
 )
 
-__all__ = ["DaskPool", "InstanceCachePlugin"]
+__all__ = ["DaskPool", "InstanceCachePlugin", "QUIET_WORKER_CONFIG", "quiet_worker_env", "worker_settings"]
 
 #: Attribute of a ``distributed.Worker`` that holds its InstanceCache.
 CACHE_ATTRIBUTE = "robopid_instance_cache"
@@ -50,6 +50,35 @@ PLUGIN_NAME = "robopid-instance-cache"
 #: Scheduler setting of the local cluster: the pool, not Dask, ends a job after MAX_ATTEMPTS
 #: lost workers (Dask counts every job assigned to a lost worker, also one that had not started).
 SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": 10 * MAX_ATTEMPTS}
+#: Worker settings of the local cluster (docs/campaigns.md, "Dask"): a Dask worker's periodic
+#: callbacks (the statistical profiler every 10 ms, the event-loop tick every 20 ms, the memory
+#: and system monitors) take the GIL from the thread that steps the FMUs, which calls into
+#: ctypes at every FMI call: with Dask's defaults a run stepped 10-20 % slower than in a local
+#: pool worker, with these as fast (benchmarks/bench_campaign.py). Give the workers of a
+#: cluster started by hand the same settings (environment variables in the docs).
+QUIET_WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
+def quiet_worker_env() -> dict[str, str]:
+    """:data:`QUIET_WORKER_CONFIG` as the environment variables of ``dask worker`` processes
+    started by hand (``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``, ...)."""
+    return {"DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value)
+            for key, value in QUIET_WORKER_CONFIG.items()}
+
+
+def worker_settings(dask_worker=None) -> dict:
+    """What a worker runs with (``client.run(worker_settings)``): {setting: value} of
+    :data:`QUIET_WORKER_CONFIG`, and whether its profiler's periodic callback exists."""
+    import dask
+
+    settings = {key: dask.config.get(key) for key in QUIET_WORKER_CONFIG}
+    settings["profiler running"] = "profile" in getattr(dask_worker, "periodic_callbacks", {})
+    return settings
 
 
 def _worker_cache():  # runs on a Dask worker
@@ -227,8 +256,9 @@ class DaskPool:
                 os.mkdir(worker_tmp)
                 env = {k: os.environ.get(k, v) for k, v in SINGLE_THREAD_ENV.items()}
                 env["TMPDIR"] = worker_tmp
-                # read when the scheduler is made; its scratch folder too goes into the pool's folder
-                with dask.config.set({**SCHEDULER_CONFIG, "temporary-directory": self._tmp_root}):
+                # read when the cluster is made (its nannies hand this process's configuration to
+                # the worker processes); the scheduler's scratch folder too goes into the pool's folder
+                with dask.config.set({**SCHEDULER_CONFIG, **QUIET_WORKER_CONFIG, "temporary-directory": self._tmp_root}):
                     self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                                  dashboard_address=None, local_directory=self._tmp_root, env=env,
                                                  preload=[_path_preload()])

@@ -38,7 +38,7 @@ from robopid.errors import RobopidError
 
 from .executors import SINGLE_THREAD_ENV, _die_with_parent
 
-__all__ = ["RunResult", "PoolError", "LocalPool", "make_pool", "simulate_job", "load_task", "check_task_spec", "MAX_ATTEMPTS"]
+__all__ = ["RunResult", "PoolError", "LocalPool", "make_pool", "simulate_job", "echo_job", "load_task", "check_task_spec", "MAX_ATTEMPTS"]
 
 #: Attempts of a job whose worker dies under it (a crash, SIGKILL): the first and one retry.
 MAX_ATTEMPTS = 2
@@ -110,6 +110,12 @@ def simulate_job(job: Mapping, cache):
                                     "names": np.asarray(list(results.names), dtype=str)}
 
 
+def echo_job(job: Mapping, cache):
+    """A task that does nothing: the job comes back as the value. What a pool costs per job
+    besides the job's own work (benchmarks/bench_campaign.py)."""
+    return dict(job), None
+
+
 def failure_text(exc: BaseException) -> str:
     """``"ExcType: message"`` on one line."""
     return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
@@ -166,9 +172,23 @@ def _worker_main(task_spec: str, protocol_fd: int) -> int:  # pragma: no cover -
     return 0
 
 
+def _exit_now(code: int) -> None:  # pragma: no cover - runs in a child
+    """End the worker without the interpreter's finalization (about 0.45 s with numba and two
+    pythonfmu FMUs loaded, paid at every pool close): the FMU instances are freed already; the
+    ``atexit`` handlers (the FMUs' extraction folders) run, the standard streams are flushed."""
+    import atexit
+
+    try:
+        atexit._run_exitfuncs()
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()
+    finally:
+        os._exit(code)
+
+
 _WORKER_CODE = ("import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); import os, sys; "
                 "fd = os.dup(1); os.dup2(2, 1); "
-                "from robopid.runs.pool import _worker_main as m; sys.exit(m(sys.argv[1], fd))")
+                "from robopid.runs.pool import _worker_main as m, _exit_now as e; e(m(sys.argv[1], fd))")
 
 
 def _load_arrays(path: str) -> dict:

@@ -8,6 +8,7 @@ import math
 import shutil
 import tempfile
 import zipfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,6 +41,20 @@ _extract_dirs: list[str] = []
 def _remove_extract_dirs() -> None:
     for d in _extract_dirs:
         shutil.rmtree(d, ignore_errors=True)
+
+
+@contextmanager
+def extractions_removed_after():
+    """Remove, on leaving (however it is left), the folders :func:`read_ssp` extracted archives
+    to meanwhile; without it they stay until this process exits (their FMUs are used there)."""
+    before = len(_extract_dirs)
+    try:
+        yield
+    finally:
+        made = _extract_dirs[before:]
+        del _extract_dirs[before:]
+        for folder in made:
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def _parse_value(type_name: str, text: str, where: str):

@@ -5,30 +5,11 @@ isolated process (:func:`robopid.runs.executors.run_variants`) from its job
 
 from __future__ import annotations
 
-import shutil
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 
 from .common import SspError
-from .read import read_ssp
-
-
-@contextmanager
-def _extractions():
-    """Remove, on leaving, the folders :func:`read_ssp` extracted archives to meanwhile (the
-    variant process uses the FMUs there while it runs; nothing stays after the run, whatever
-    ends it)."""
-    from . import read as _read
-
-    before = len(_read._extract_dirs)
-    try:
-        yield
-    finally:
-        made = _read._extract_dirs[before:]
-        del _read._extract_dirs[before:]
-        for folder in made:
-            shutil.rmtree(folder, ignore_errors=True)
+from .read import extractions_removed_after, read_ssp
 
 
 def _is_config_error(kind: str) -> bool:
@@ -93,7 +74,7 @@ def run_ssp(path, out_dir=None, progress: bool = True, allow_external_sources: b
     from robopid.scenario.problems import ScenarioError
     from robopid.untrusted import safe_path_component
 
-    with _extractions():
+    with extractions_removed_after():
         ssp = read_ssp(path, allow_external_sources=allow_external_sources)
         # the name comes from the archive (anyone's): one safe folder name under results/, never a path
         out = Path(out_dir) if out_dir else Path("results") / safe_path_component(ssp.name, "ssp")

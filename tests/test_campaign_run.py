@@ -164,6 +164,39 @@ def test_the_same_seed_gives_the_same_table_and_another_seed_another(neuroarm3_f
     assert (tmp_path / "a" / "histograms.png").is_file() and (tmp_path / "a" / "summary.md").is_file()
 
 
+ONE_RUN = """
+[[axes]]
+parameter = "controller.lambda"
+values = [0.1]
+"""
+
+
+def test_a_campaign_folder_belongs_to_the_campaign_file_that_wrote_it(neuroarm3_fmus, tmp_path):
+    import json
+    import re
+
+    from robopid.campaign import CampaignError
+
+    a = write_campaign(tmp_path, neuroarm3_fmus, ONE_RUN, name="a")
+    b = write_campaign(tmp_path, neuroarm3_fmus, ONE_RUN, name="b")
+    out = tmp_path / "out"
+    first = run_campaign(a, out, workers=1, progress=False, figures=False)
+    table = first.table.read_bytes()
+    with pytest.raises(CampaignError, match=rf"{re.escape(str(b))}: {re.escape(str(out))} holds the runs of another "
+                                            rf"campaign file \({re.escape(str(a.resolve()))}\).*--force"):
+        run_campaign(b, out, workers=1, progress=False, figures=False)
+    assert first.table.read_bytes() == table  # nothing lost
+    stray = tmp_path / "stray"
+    stray.mkdir()
+    (stray / "runs.csv").write_text("index\n0\n")
+    with pytest.raises(CampaignError, match="already has a runs.csv that no robopid run of this campaign wrote"):
+        run_campaign(a, stray, workers=1, progress=False, figures=False)
+    assert (stray / "runs.csv").read_text() == "index\n0\n" and sorted(p.name for p in stray.iterdir()) == ["runs.csv"]
+    forced = run_campaign(b, out, workers=1, progress=False, figures=False, force=True)
+    assert forced.exit_code == 0 and forced.table.read_bytes() == table
+    assert json.loads((out / ".robopid-campaign.json").read_text())["campaign_file"] == str(b.resolve())
+
+
 def test_one_and_two_local_workers_and_dask_give_identical_tables(neuroarm3_fmus, tmp_path):
     path = write_campaign(tmp_path, neuroarm3_fmus, GRID)
     one = run_campaign(path, tmp_path / "one", workers=1, progress=False)

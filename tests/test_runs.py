@@ -51,8 +51,10 @@ def test_parallel_interrupt_stops_every_running_variant_and_resume_completes(toy
                              "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         deadline = time.monotonic() + 60
-        # a done, slow1 and slow2 both running (two workers)
-        while time.monotonic() < deadline and not (len(_children_of_run(scratch)) >= 2 and (out / "variants").is_dir()):
+        # a done, slow1 and slow2 both stepping (two workers): each variant process has extracted
+        # its FMUs into its own folder (on a loaded machine its imports alone can take seconds)
+        while time.monotonic() < deadline and not (len(_children_of_run(scratch)) >= 2 and (out / "variants").is_dir()
+                                                   and len(list(scratch.glob("robopid-variant-*/robopid_*"))) >= 4):
             time.sleep(0.05)
         time.sleep(0.5)
         assert len(_children_of_run(scratch)) == 2, "two variant processes should be running"

@@ -13,7 +13,8 @@ import time
 import zipfile
 from collections.abc import Iterable, Mapping
 
-__all__ = ["default_file_mode", "publish", "publish_zip", "zip_member", "write_text_atomic", "folder_lock", "FolderInUse"]
+__all__ = ["default_file_mode", "publish", "publish_zip", "zip_member", "write_text_atomic", "folder_lock", "FolderInUse",
+           "foreign_folder", "read_manifest"]
 
 
 def _umask() -> int:
@@ -159,3 +160,34 @@ def write_text_atomic(path, text: str) -> None:
             os.unlink(tmp)
             raise
     publish(tmp, path)
+
+
+def foreign_folder(out_dir, manifest: Mapping, owner: str | None, mine: str, data_file, contents: str,
+                   owner_kind: str, my_kind: str) -> str | None:
+    """Why ``out_dir`` is not ``mine``'s to write into, or None (the rule of an output folder:
+    it belongs to the file that first wrote it, docs/architecture.md).
+
+    ``manifest``: the folder's manifest ({} when there is none); ``owner``: the file it names;
+    ``data_file``: the folder's table (results.csv, runs.csv), refused when no manifest says who
+    wrote it; ``contents`` ("results", "runs"), ``owner_kind`` ("scenario file") and ``my_kind``
+    ("scenario") word the message.
+    """
+    if owner is not None and owner != mine:
+        return (f"{out_dir} holds the {contents} of another {owner_kind} ({owner}); choose another folder with "
+                "--out, or overwrite them with --force")
+    if not manifest and os.path.exists(data_file):
+        return (f"{out_dir} already has a {os.path.basename(data_file)} that no robopid run of this {my_kind} "
+                "wrote; choose another folder with --out, or overwrite it with --force")
+    return None
+
+
+def read_manifest(path) -> dict:
+    """The JSON object in ``path``; {} when the file is missing, unreadable or not a JSON object."""
+    import json
+
+    try:
+        with open(path, encoding="utf-8") as handle:
+            manifest = json.load(handle)
+    except (OSError, ValueError):
+        return {}
+    return manifest if isinstance(manifest, dict) else {}

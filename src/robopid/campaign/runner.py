@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from robopid import interrupts
-from robopid.files import write_text_atomic
+from robopid.files import foreign_folder, read_manifest, write_text_atomic
 
 from .measure import AGGREGATE_METRICS, PER_JOINT_METRICS, measure_spec
 from .table import RunTable
@@ -157,22 +157,12 @@ def _refuse(campaign, message: str):
 
 def _check_owner(out_dir: Path, campaign, force: bool) -> dict:
     """The previous manifest; refuse a folder that holds another campaign file's runs (unless forced)."""
-    path = out_dir / MANIFEST_NAME
-    try:
-        previous = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        previous = {}
-    if not isinstance(previous, dict):
-        previous = {}
-    mine = str(Path(campaign.path).resolve())
+    previous = read_manifest(out_dir / MANIFEST_NAME)
     if not force:
-        owner = previous.get("campaign_file")
-        if owner is not None and owner != mine:
-            _refuse(campaign, f"{out_dir} holds the runs of another campaign file ({owner}); choose another folder "
-                    "with --out, or overwrite them with --force")
-        if not previous and (out_dir / "runs.csv").exists():
-            _refuse(campaign, f"{out_dir} already has a runs.csv that no run of this campaign wrote; choose another "
-                    "folder with --out, or overwrite it with --force")
+        problem = foreign_folder(out_dir, previous, previous.get("campaign_file"), str(Path(campaign.path).resolve()),
+                                 out_dir / "runs.csv", "runs", "campaign file", "campaign")
+        if problem:
+            _refuse(campaign, problem)
     return previous
 
 

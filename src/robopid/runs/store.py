@@ -23,7 +23,7 @@ import json
 import sys
 from pathlib import Path
 
-from robopid.files import write_text_atomic
+from robopid.files import foreign_folder, read_manifest, write_text_atomic
 from robopid.results import format_block, read_results_csv, write_results_csv
 from robopid.scenario.problems import Problem, ScenarioError
 from robopid.untrusted import safe_path_component
@@ -76,7 +76,7 @@ class RunStore:
         except OSError:
             self.digest = ""
         self.scenario_file = str(Path(owner_file).resolve())
-        self._previous = self._read_manifest()
+        self._previous = read_manifest(self.manifest_path)
         self._entries: dict = {}
 
     @classmethod
@@ -86,13 +86,6 @@ class RunStore:
 
     # -- ownership and resume ------------------------------------------------------------------
 
-    def _read_manifest(self) -> dict:
-        try:
-            manifest = json.loads(self.manifest_path.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            return {}
-        return manifest if isinstance(manifest, dict) else {}
-
     def _refuse(self, message: str):
         raise ScenarioError([Problem(self.owner_path, "", message)])
 
@@ -101,12 +94,10 @@ class RunStore:
         if force:
             return
         owner = self._previous.get("scenario_file")
-        if owner is not None and owner != self.scenario_file:
-            self._refuse(f"{self.out_dir} holds the results of another {_describe(owner)} ({owner}); choose another "
-                         "folder with --out, or overwrite them with --force")
-        if not self._previous and self.results_path.exists():
-            self._refuse(f"{self.out_dir} already has a results.csv that no robopid run of this {self.kind} wrote; "
-                         "choose another folder with --out, or overwrite it with --force")
+        problem = foreign_folder(self.out_dir, self._previous, owner, self.scenario_file, self.results_path, "results",
+                                 _describe(owner or ""), self.kind)
+        if problem:
+            self._refuse(problem)
 
     def kept_for_resume(self) -> dict:
         """The completed variants ``--resume`` may keep: the manifest names this owner file's

@@ -91,7 +91,12 @@ def test_run_writes_results_summary_figures_and_every_variant(study, name):
     s = study(name)
     assert s.report.exit_code == 0
     assert list(s.runs) == list(s.variants)
-    assert s.report.summary_md.is_file() and "| variant | joint |" in s.report.summary_md.read_text()
+    summary = s.report.summary_md.read_text()
+    assert "| variant | joint |" in summary
+    # the tuning section: eq 25's gains for the scenario's λ, worked out here
+    lam = s.lam
+    gains = f"| {lam:g} | {1 / lam**2:.6g} | {1 / (4 * lam**3):.6g} | {3 / (2 * lam):.6g} | {lam / 4:.6g} |"
+    assert "## Controller tuning (eq 25), Ms (eq 27), Mn (eq 26)" in summary and gains in summary
     assert {p.name for p in s.report.figures} == {"responses.png", "torques.png"}
     assert all(p.stat().st_size > 10_000 for p in s.report.figures)
     assert set(s.metrics) == {(v, j) for v in s.variants for j in JOINTS}

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from robopid.profiles.robot_pid import tuning_lines as _tuning_lines
 from robopid.scenario.resolve import ResolvedScenario
 
 
@@ -32,10 +31,12 @@ def _times(step_time) -> str:
 
 def summary_markdown(resolved: ResolvedScenario, rows, failures, completed, figures, out_dir: Path, resumed=(),
                      interrupted: str | None = None, partial_csv: Path | None = None, interrupted_by: str = "SIGINT",
-                     *, interrupted_variants=(), unstable=None, warnings=(), units=None, torque_units=None) -> str:
+                     *, interrupted_variants=(), unstable=None, warnings=(), units=None, torque_units=None,
+                     tuning=()) -> str:
     """summary.md of a run: ``rows`` metrics rows, ``failures`` {label: message}, ``completed``
     labels, ``figures`` paths, ``unstable`` {label: why}, ``warnings`` of the checks before the run,
-    ``units`` / ``torque_units`` {joint: unit} of the metrics table (None: rad, N·m)."""
+    ``units`` / ``torque_units`` {joint: unit} of the metrics table (None: rad, N·m), ``tuning``
+    the profile's Markdown lines of the controller tuning (empty: no such section)."""
     from robopid.markdown import md_code, md_line
     from robopid.metrics import format_metrics_markdown
 
@@ -90,9 +91,8 @@ def summary_markdown(resolved: ResolvedScenario, rows, failures, completed, figu
     if unstable:
         lines += ["", "## Stability", "", "**UNSTABLE** variants (their metrics describe a diverging response):", ""]
         lines += [f"- {md_code(lab)}: {md_line(why)}" for lab, why in unstable.items()]
-    tuning = _tuning_lines(resolved)
     if tuning:
-        lines += ["", "## Controller tuning (eq 25), Ms (eq 27), Mn (eq 26)", ""] + tuning
+        lines += ["", "## Controller tuning (eq 25), Ms (eq 27), Mn (eq 26)", ""] + list(tuning)
     lines += ["", "## Metrics", ""]
     m = sc.metrics
     if rows:

@@ -266,7 +266,7 @@ def _report(resolved, store, ordered, failures, resumed, interrupted, interrupte
     write_text_atomic(summary, summary_markdown(
         resolved, rows, failures, [label for label, _ in ordered], figures, store.out_dir, resumed,
         interrupted_label, partial_path, interrupted_by, interrupted_variants=tuple(interrupted), unstable=unstable,
-        warnings=warnings, units=units, torque_units=torque_units))
+        warnings=warnings, units=units, torque_units=torque_units, tuning=robot_pid.tuning_lines(resolved)))
     return RunReport(
         out_dir=store.out_dir, results_csv=results_path, summary_md=summary, figures=tuple(figures),
         metrics=tuple(rows), completed=tuple(label for label, _ in ordered), failures=_frozen(failures),

@@ -272,6 +272,36 @@ def test_dask_pool_retries_a_job_whose_worker_died_once(dask_pool, tmp_path):
         dask_pool.task = "robopid.runs.pool:simulate_job"
 
 
+_TWO_CLUSTERS = """
+import psutil
+from robopid.runs.pool import make_pool
+a = make_pool("dask", 1, "robopid.runs.pool:echo_job")
+b = make_pool("dask", 1, "robopid.runs.pool:echo_job")
+a.start(); b.start()
+got = []
+for pool in (a, b):
+    pool.run([{"i": 1}, {"i": 2}], lambda r: got.append((r.status, r.value)))
+a.close()  # b's workers are alive still
+b.run([{"i": 3}], lambda r: got.append((r.status, r.value)))
+b.close()
+print(sorted(v["i"] for s, v in got if s == "done"), len(psutil.Process().children(recursive=True)))
+"""
+
+
+def test_two_local_clusters_at_once_in_one_process(tmp_path):
+    """Two Dask pools alive together (two campaigns from one script): each runs, the first
+    closes while the second's workers live (it used to wait for them forever, stopping the
+    resource tracker they share), no port warning, no child left."""
+    pytest.importorskip("distributed")
+    from child import clean_env, run_process
+
+    proc = run_process([sys.executable, "-c", _TWO_CLUSTERS], env=clean_env({"TMPDIR": str(tmp_path)}), timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.split("\n")[-2] == "[1, 1, 2, 2, 3] 0"
+    assert "already in use" not in proc.stderr and "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -22,6 +22,7 @@ import json
 import os
 import shutil
 import tempfile
+import threading
 import uuid
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -193,6 +194,28 @@ def _resource_tracker_pid():
     return getattr(getattr(resource_tracker, "_resource_tracker", None), "_pid", None)
 
 
+#: Local clusters of this process alive now, and whether multiprocessing's resource tracker was
+#: started for the first of them (then the last one to close stops it: stopping it while another
+#: cluster's workers still hold its pipe would wait for them forever).
+_local_clusters = {"alive": 0, "own_tracker": False}
+_local_clusters_lock = threading.Lock()
+
+
+def _cluster_started() -> None:
+    with _local_clusters_lock:
+        if _local_clusters["alive"] == 0:
+            _local_clusters["own_tracker"] = _resource_tracker_pid() is None
+        _local_clusters["alive"] += 1
+
+
+def _cluster_closed() -> None:
+    with _local_clusters_lock:
+        _local_clusters["alive"] -= 1
+        if _local_clusters["alive"] == 0 and _local_clusters["own_tracker"]:
+            _local_clusters["own_tracker"] = False
+            _stop_resource_tracker()
+
+
 def _stop_resource_tracker() -> None:
     """End multiprocessing's resource-tracker process (started for the local cluster's workers;
     it would otherwise live as long as this process). Private API of CPython 3.8+: best effort."""
@@ -232,7 +255,7 @@ class DaskPool:
         self._cluster = None
         self._tmp_root: str | None = None
         self._worker_ids: dict[str, int] = {}
-        self._own_tracker = False
+        self._counted = False
 
     def __enter__(self) -> "DaskPool":
         self.start()
@@ -250,7 +273,8 @@ class DaskPool:
 
         try:
             if self.scheduler_address is None:
-                self._own_tracker = _resource_tracker_pid() is None
+                _cluster_started()
+                self._counted = True
                 self._tmp_root = tempfile.mkdtemp(prefix="robopid-dask-")
                 worker_tmp = os.path.join(self._tmp_root, "tmp")
                 os.mkdir(worker_tmp)
@@ -259,9 +283,13 @@ class DaskPool:
                 # read when the cluster is made (its nannies hand this process's configuration to
                 # the worker processes); the scheduler's scratch folder too goes into the pool's folder
                 with dask.config.set({**SCHEDULER_CONFIG, **QUIET_WORKER_CONFIG, "temporary-directory": self._tmp_root}):
+                    # no dashboard; the scheduler's HTTP server (health, metrics) on a free port of
+                    # localhost, not on 8787 of every interface (taken by a second cluster: a warning)
                     self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                                  dashboard_address=None, local_directory=self._tmp_root, env=env,
-                                                 preload=[_path_preload()])
+                                                 preload=[_path_preload()],
+                                                 scheduler_kwargs={"dashboard": False,
+                                                                   "dashboard_address": "127.0.0.1:0"})
                 self._client = Client(self._cluster)
             else:
                 self._client = Client(self.scheduler_address, timeout=30)
@@ -283,9 +311,9 @@ class DaskPool:
                 if self._cluster is not None:
                     cluster, self._cluster = self._cluster, None
                     cluster.close(timeout=self.stop_timeout_s)
-                if self._own_tracker:  # started by the cluster's multiprocessing: no child left
-                    self._own_tracker = False
-                    _stop_resource_tracker()
+                if self._counted:  # the tracker its multiprocessing started: no child left
+                    self._counted = False
+                    _cluster_closed()
             finally:
                 interrupts.clear()
                 if self._tmp_root is not None:

@@ -1,6 +1,6 @@
 """Campaign executors (issue #14) on a 64-run grid of paper_fig6-length runs.
 
-    python benchmarks/bench_campaign.py [--repeats 1]
+    python benchmarks/bench_campaign.py [--repeats 3]
 
 The grid is λ (8 values, 0.08-0.5 s) × a common plant mass factor (8 values, 0.8-1.5) over the
 paper's Fig. 6 scenario (NeuroArm-3, 5,000 macro steps of 1 ms). It is run side by side, in one
@@ -157,7 +157,7 @@ def per_job_cost_s(executor: str, jobs: int = 200) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     from robopid.fmus.build.builder import build_robot_fmus
 

@@ -79,6 +79,12 @@ def _bounded_work_cases():
 PLANT_CASES = [
     ("mass factor negative", [("enter", {"mass_factor[2]": -1.0}), ("exit",)], (ERROR, FATAL), "mass_factor[2] = -1.0"),
     ("mass factor zero", [("enter", {"mass_factor[1]": 0.0}), ("exit",)], (ERROR, FATAL), "mass_factor[1] = 0.0"),
+    # a master reads the outputs in initialization mode (to propagate them): a refusal, not a crash
+    ("mass factor negative, outputs read in initialization mode", [("enter", {"mass_factor[2]": -0.1}),
+                                                                   ("get", "q[1]")], (ERROR, FATAL),
+     "mass_factor[2] = -0.1; expected finite and > 0"),
+    ("gravity nan, outputs read in initialization mode", [("enter", {"gravity[1]": NAN}), ("get", "qdd[1]")],
+     (ERROR, FATAL), "gravity[1] = nan; expected finite"),
     ("mass factor nan", [("enter", {"mass_factor[3]": NAN}), ("exit",)], (ERROR, FATAL), "mass_factor[3] = nan"),
     ("mass factor inf", [("enter", {"mass_factor[1]": INF}), ("exit",)], (ERROR, FATAL), "mass_factor[1] = inf"),
     ("unknown integrator", [("enter", {"integrator": 7}), ("exit",)], (ERROR, FATAL), "integrator = 7"),

@@ -43,6 +43,8 @@ _INF = math.inf
 _BOUND = POSITION_BOUND
 assert POSITION_BOUND == VELOCITY_BOUND  # one check over [q, qd] in do_step
 
+#: The parameter checks of what the model itself is built from (the masses and gravity).
+_MODEL_PARAMETER_CHECKS = tuple(c for c in PLANT_PARAMETER_CHECKS if c[0] in ("mass_factor", "gravity"))
 #: Offsets of the output groups in the output array [q, qd, qdd, ee] (in units of n; ee at 3n).
 _OUTPUT_GROUPS = ("q", "qd", "qdd")
 
@@ -171,6 +173,11 @@ class PlantSlave(ArrayIOSlave):
         np = self._np
         key = (tuple(self.values["mass_factor"]), tuple(self.values["gravity"]))
         if key != self._robot_key:
+            # also read in initialization mode, before fmi2ExitInitializationMode checks every
+            # parameter: a value the model cannot take is a refusal (fmi2Error), named
+            problems = self.group_problems(_MODEL_PARAMETER_CHECKS)
+            if problems:
+                raise FmuParameterError("; ".join(problems))
             robot = self._described.with_mass_factors(np.array(key[0]))
             self._robot = robot.with_gravity(np.array(key[1]))
             self._robot_key = key

@@ -487,6 +487,8 @@ def _markdown(outcomes, plain_outcomes):
             msg = msg.split(": ", 1)[1] if ": " in msg else msg
             if r["statuses"][-1] == OK and text is None:
                 msg = "— (no error; the call ran normally)"
+            if isinstance(text, tuple):  # any of several texts: the one in the message
+                text = next((t for t in text if t in msg), text[0])
             if text and text in msg and len(msg) > 110:
                 i = max(0, msg.index(text) - 30)
                 msg = ("…" if i else "") + msg[i:i + 110] + "…"

@@ -277,6 +277,13 @@ def _wait_for(predicate, proc, timeout_s=120.0):
     return False
 
 
+def _fmus_loaded(scratch, count=2) -> bool:
+    """True once the running variant processes (their folders under ``scratch``) have extracted
+    ``count`` FMUs in all: they step next. On a loaded machine a variant process's imports alone
+    can take seconds, so a child that exists may not have recorded anything yet."""
+    return len(list(Path(scratch).glob("robopid-variant-*/robopid_*"))) >= count
+
+
 def _interrupt(proc, signal_number, wait_s, ready=None, before=None):
     """Wait for ``ready()`` (if given) and ``wait_s`` s, call ``before()``, send ``signal_number``
     to ``proc``; returns (stdout, stderr). ``proc`` is never left running."""
@@ -323,7 +330,8 @@ def test_a_signal_keeps_completed_variants_the_partial_one_and_nothing_else_and_
         assert _children_of_run(scratch), "the variant process should be running now"
 
     stdout, stderr = _interrupt(proc, signal_number, wait_s=1.0, before=child_running,  # inside the slow variant
-                                ready=lambda: len(list((out / "variants").glob("*.csv"))) >= 2)
+                                ready=lambda: len(list((out / "variants").glob("*.csv"))) >= 2
+                                and _fmus_loaded(scratch))
     assert proc.returncode == code, stderr
     assert f"interrupted ({name}) during variant 'slow'" in stderr and "Traceback" not in stderr
     assert variants_in(out / "results.csv") == ["a", "b"]  # the interrupted variant's rows are excluded
@@ -589,7 +597,7 @@ def test_a_signal_during_an_ssp_run_keeps_the_rows_and_is_no_fmu_failure(toy, tm
         assert _children_of_run(scratch), "the variant process should be running now"
 
     stdout, stderr = _interrupt(proc, signal_number, wait_s=3.0, before=child_running,  # loading, then some of 200 slow steps
-                                ready=lambda: bool(_children_of_run(scratch)))
+                                ready=lambda: bool(_children_of_run(scratch)) and _fmus_loaded(scratch))
     assert proc.returncode == code, stderr
     assert f"interrupted ({name}); the rows recorded so far are in {out / 'partial.csv'}" in stderr
     assert "Traceback" not in stderr and "fmi2" not in stderr and "Fatal" not in stderr

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -506,6 +507,7 @@ if __name__ == "__main__":
 
     results = []
     with tempfile.TemporaryDirectory() as tmp:
+        os.environ["TMPDIR"] = tmp  # the case runners' FMU extractions too go there (under pytest: conftest)
         for shim in ("on", "off"):
             plant, controller = build_robot_fmus("neuroarm3", "NeuroArm3", dest_dir=Path(tmp) / shim,
                                                  status_shim=shim)

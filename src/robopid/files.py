@@ -14,7 +14,7 @@ import zipfile
 from collections.abc import Iterable, Mapping
 
 __all__ = ["default_file_mode", "publish", "publish_zip", "zip_member", "write_text_atomic", "folder_lock", "FolderInUse",
-           "foreign_folder", "read_manifest"]
+           "foreign_folder", "read_manifest", "file_sha256"]
 
 
 def _umask() -> int:
@@ -191,3 +191,15 @@ def read_manifest(path) -> dict:
     except (OSError, ValueError):
         return {}
     return manifest if isinstance(manifest, dict) else {}
+
+
+def file_sha256(path) -> str:
+    """SHA-256 (hex) of the file's bytes; "" when it cannot be read (what a folder's manifest
+    records of its owner file, and ``--resume`` compares)."""
+    import hashlib
+
+    try:
+        with open(path, "rb") as handle:
+            return hashlib.sha256(handle.read()).hexdigest()
+    except OSError:
+        return ""

@@ -84,7 +84,6 @@ def measure(results, spec: Mapping) -> dict:
     None where undefined (a joint that did not settle has no settling time).
     """
     from robopid.metrics import MetricsError, metrics_table
-    from robopid.results import columns_of
 
     names = list(results.names)
     values = np.asarray(results.values, dtype=np.float64)
@@ -110,7 +109,7 @@ def measure(results, spec: Mapping) -> dict:
     if spec["reference"] is None:
         return row
     try:
-        table = metrics_table(columns_of([("run", results)]), spec["reference"], joints=spec["joints"],
+        table = metrics_table({"run": results}, spec["reference"], joints=spec["joints"],
                               disturbance_time=spec["disturbance_time"], signal=spec["signal"],
                               torque=spec["torque"] if tau_cols else None, tolerance=spec["tolerance"],
                               step_time_s=_per_joint(spec["step_time"]))

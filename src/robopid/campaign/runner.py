@@ -14,7 +14,6 @@ The output folder (docs/campaigns.md):
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import sys
@@ -23,9 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from robopid import interrupts
-from robopid.files import foreign_folder, read_manifest, write_text_atomic
+from robopid.files import file_sha256, foreign_folder, read_manifest, write_text_atomic
 
-from .measure import AGGREGATE_METRICS, PER_JOINT_METRICS, measure_spec
+from .measure import AGGREGATE_METRICS, PER_JOINT_METRICS, STATUSES, measure_spec
 from .table import RunTable
 
 __all__ = ["run_campaign", "CampaignReport", "MANIFEST_NAME", "TASK"]
@@ -63,13 +62,6 @@ class CampaignReport:
         if self.counts.get("diverged") or any(row.get("unstable") for row in self.rows):
             return 3
         return 0
-
-
-def _sha256(path: Path) -> str:
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError:
-        return ""
 
 
 def table_columns(campaign, points, joints) -> list[str]:
@@ -227,7 +219,7 @@ class _Bar:
 
     def __init__(self, name: str, total: int, done: int, enabled: bool):
         self.bar = None
-        self.counts = {"done": 0, "diverged": 0, "failed": 0}
+        self.counts = dict.fromkeys(STATUSES, 0)
         if enabled:
             from tqdm import tqdm
 
@@ -254,7 +246,7 @@ def _run(campaign, points, out_dir: Path, previous: dict, workers, executor, sch
     joints = _joints(resolved)
     columns = table_columns(campaign, points, joints)
     table = RunTable(out_dir, columns)
-    digests = {"campaign_sha256": _sha256(campaign.path), "scenario_sha256": _sha256(campaign.scenario_path)}
+    digests = {"campaign_sha256": file_sha256(campaign.path), "scenario_sha256": file_sha256(campaign.scenario_path)}
     kept: dict = {}
     if resume:
         if {k: previous.get(k) for k in digests} != digests:
@@ -372,7 +364,7 @@ def _report(campaign, points, out_dir, table, traces, resumed, interrupted_by, w
     from robopid.reports.campaign_summary import campaign_summary
 
     rows = [table.rows[p.index] for p in points if p.index in table.rows]
-    counts = {status: sum(1 for r in rows if r.get("status") == status) for status in ("done", "diverged", "failed")}
+    counts = {status: sum(1 for r in rows if r.get("status") == status) for status in STATUSES}
     figures: list = []
     problems: list[str] = []
     if rows and interrupted_by is None and draw:

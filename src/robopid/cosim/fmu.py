@@ -570,13 +570,13 @@ class InstanceCache:
         self.instantiated += 1
         return instance
 
-    def release(self, instances, abandon_models=frozenset()) -> None:
+    def release(self, instances) -> None:
         """Take back the instances of a finished run (never raises).
 
-        ``abandon_models``: ids of descriptions with an instance that returned fmi2Fatal; every
-        instance of those FMUs, also a kept one, is abandoned without an FMI call (FMI 2.0).
+        Every instance of an FMU of which one instance returned fmi2Fatal, also a kept one, is
+        abandoned without an FMI call (FMI 2.0).
         """
-        abandon = set(abandon_models) | {id(i.description) for i in instances if i.fatal}
+        abandon = {id(i.description) for i in instances if i.fatal}
         leftovers = []
         if abandon:
             with self._lock:

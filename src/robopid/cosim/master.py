@@ -508,10 +508,10 @@ def simulate(
         logs = list(instance.log_messages) if instance is not None else []
         raise CosimError(current or "?", exc.function, experiment.start_s, exc.status, logs, recorder.results()) from None
     finally:
-        fatal_models = {id(i.description) for i in instances if i.fatal}
         if cache is not None:  # healthy instances are kept (terminated), the others freed
-            cache.release(instances, fatal_models)
+            cache.release(instances)
         else:
+            fatal_models = {id(i.description) for i in instances if i.fatal}
             for instance in instances:
                 instance.close(abandon=id(instance.description) in fatal_models)
 

@@ -18,7 +18,6 @@ unpickles the task graph) and the workers need this package on their path.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import tempfile
@@ -39,6 +38,7 @@ from .pool import (
     PoolError,
     RunResult,
     check_task_spec,
+    checked_result,
     failure_text,
     load_task,
 )
@@ -143,16 +143,8 @@ def _run_job(task_spec: str, job: Mapping):  # runs on a Dask worker
 
 
 def _run_task(task_spec, job, cache, address, attempt):  # runs on a Dask worker
-    import numpy as np
-
     try:
-        value, arrays = load_task(task_spec)(job, cache)
-        value = json.loads(json.dumps(value))  # JSON data only, as in the local pool
-        if arrays is not None:
-            arrays = {str(k): np.asarray(v) for k, v in arrays.items()}
-            for name, array in arrays.items():
-                if array.dtype.hasobject:  # as in the local pool: numbers and strings only
-                    raise TypeError(f"array {name!r} has dtype object; expected numbers or strings")
+        value, arrays = checked_result(*load_task(task_spec)(job, cache))  # as in the local pool
         return "done", value, arrays, "", address, attempt
     except Exception as exc:  # noqa: BLE001 - the job's failure; the worker lives on
         return "failed", None, None, failure_text(exc), address, attempt

@@ -38,7 +38,7 @@ from robopid.errors import RobopidError
 
 from .executors import SINGLE_THREAD_ENV, _die_with_parent
 
-__all__ = ["RunResult", "PoolError", "LocalPool", "make_pool", "simulate_job", "echo_job", "load_task", "check_task_spec", "MAX_ATTEMPTS"]
+__all__ = ["RunResult", "PoolError", "LocalPool", "make_pool", "simulate_job", "echo_job", "load_task", "check_task_spec", "checked_result", "MAX_ATTEMPTS"]
 
 #: Attempts of a job whose worker dies under it (a crash, SIGKILL): the first and one retry.
 MAX_ATTEMPTS = 2
@@ -116,6 +116,21 @@ def echo_job(job: Mapping, cache):
     return dict(job), None
 
 
+def checked_result(value, arrays) -> tuple[dict, dict | None]:
+    """A task's ``(value, arrays)`` as they travel back from any pool: the value as JSON data (a
+    TypeError if it is not), the arrays as numpy arrays of numbers or strings (a TypeError for
+    dtype object, which would need a pickle)."""
+    import numpy as np
+
+    value = json.loads(json.dumps(value))
+    if arrays is not None:
+        arrays = {str(k): np.asarray(v) for k, v in arrays.items()}
+        for key, array in arrays.items():
+            if array.dtype.hasobject:
+                raise TypeError(f"array {key!r} has dtype object; expected numbers or strings")
+    return value, arrays
+
+
 def failure_text(exc: BaseException) -> str:
     """``"ExcType: message"`` on one line."""
     return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
@@ -155,16 +170,11 @@ def _worker_main(task_spec: str, protocol_fd: int) -> int:  # pragma: no cover -
             index, attempt = int(request["index"]), int(request["attempt"])
             message: dict = {"index": index, "status": "done"}
             try:
-                value, arrays = task(request["job"], cache)
-                message["value"] = json.loads(json.dumps(value))  # refused here if not JSON data
+                message["value"], arrays = checked_result(*task(request["job"], cache))
                 if arrays is not None:
-                    plain = {str(k): np.asarray(v) for k, v in arrays.items()}
-                    for key, array in plain.items():
-                        if array.dtype.hasobject:  # would need a pickle to travel
-                            raise TypeError(f"array {key!r} has dtype object; expected numbers or strings")
                     path = os.path.join(tmp, f"result-{index}-{attempt}.npz")
                     with open(path, "wb") as fh:
-                        np.savez(fh, **plain)
+                        np.savez(fh, **arrays)
                     message["arrays"] = path
             except Exception as exc:  # noqa: BLE001 - the job's failure; the worker lives on
                 message = {"index": index, "status": "failed", "message": failure_text(exc)}

@@ -23,7 +23,7 @@ import json
 import sys
 from pathlib import Path
 
-from robopid.files import foreign_folder, read_manifest, write_text_atomic
+from robopid.files import file_sha256, foreign_folder, read_manifest, write_text_atomic
 from robopid.results import format_block, read_results_csv, write_results_csv
 from robopid.scenario.problems import Problem, ScenarioError
 from robopid.untrusted import safe_path_component
@@ -71,10 +71,7 @@ class RunStore:
         self.results_path = self.out_dir / "results.csv"
         self.partial_path = self.out_dir / "partial.csv"
         self.manifest_path = self.out_dir / MANIFEST_NAME
-        try:
-            self.digest = hashlib.sha256(Path(owner_file).read_bytes()).hexdigest()
-        except OSError:
-            self.digest = ""
+        self.digest = file_sha256(owner_file)
         self.scenario_file = str(Path(owner_file).resolve())
         self._previous = read_manifest(self.manifest_path)
         self._entries: dict = {}

@@ -417,3 +417,36 @@ def test_the_shipped_campaigns_load_and_run_their_first_point(neuroarm3_fmus, tm
     job["measure"] = measure_spec(campaign.resolved.scenario.metrics, campaign.metrics.divergence_bound)
     row, arrays = simulate_and_measure(job)
     assert row["status"] == "done" and arrays is None and 0 <= row["overshoot_pct"] < 5
+
+
+def test_a_vector_axis_is_labelled_and_sorted_in_the_summary():
+    """An axis with one value per element (docs/campaigns.md): a tuple in a run's row, the table's
+    space-separated text after --resume; the summary sorts and labels both (it used to raise)."""
+    from robopid.reports.campaign_stats import axis_value_key, axis_value_text, grid_point_label
+    from robopid.reports.campaign_summary import _grid_table
+
+    name = "plant.mass_factor"
+    assert axis_value_key((1.0, 1.25, 1.0)) == axis_value_key("1.0 1.25 1.0") == (1.0, 1.25, 1.0)
+    assert axis_value_text((1.0, 1.25, 1.0)) == axis_value_text("1.0 1.25 1.0") == "[1, 1.25, 1]"
+    assert axis_value_text(0.5) == "0.5" and grid_point_label({name: (2.0, 1.0)}, [name]) == "mass_factor = [2, 1]"
+    rows = [{name: "1.5 1.0", "status": "done"}, {name: (1.0, 1.0), "status": "done"}]
+    lines = _grid_table(rows, [name])
+    assert len(lines) == 4 and "1.0, 1.0" in lines[2] and "1.5 1.0" in lines[3]
+
+
+def test_a_joint_without_a_step_does_not_blank_the_runs_worst_metrics():
+    """Joint 1 holds still (its step is 0: no overshoot defined); the run's overshoot is still the
+    worst of the others, brute force on the signal (max() with a NaN first used to give none)."""
+    from robopid.campaign.measure import measure
+    from robopid.cosim.recorders import Results
+
+    t = np.linspace(0.0, 5.0, 501)
+    q2 = 1 - np.exp(-3 * t) * (1 + 3 * t)       # 0 -> 1, no overshoot
+    q3 = 1 - np.exp(-2 * t) * np.cos(4 * t)     # 0 -> 1, overshoots
+    values = np.column_stack([np.zeros_like(t), q2, q3])
+    spec = {"signal": "plant.q", "torque": "controller.tau", "reference": [0.0, 1.0, 1.0], "joints": None,
+            "disturbance_time": None, "step_time": None, "tolerance": 0.02, "divergence_bound": 1e3}
+    row = measure(Results(t, ["plant.q[1]", "plant.q[2]", "plant.q[3]"], values), spec)
+    assert row["overshoot_pct[1]"] is None
+    assert row["overshoot_pct"] == pytest.approx(100 * (q3.max() - 1), rel=1e-12)
+    assert row["settling_time_s"] == max(row["settling_time_s[2]"], row["settling_time_s[3]"])

@@ -117,11 +117,12 @@ def measure(results, spec: Mapping) -> dict:
         return {**row, "status": "failed", "message": f"metrics: {exc}"}
     per_joint = {m.joint: m.metrics for m in table}
     settled = all(m.settled for m in per_joint.values())
-    row["overshoot_pct"] = _number(max(m.overshoot_pct for m in per_joint.values()))
-    row["settling_time_s"] = _number(max(m.settling_time_s for m in per_joint.values())) if settled else None
+    # _largest, not max: a joint without a step (NaN) must not blank or hide the others, whatever its place
+    row["overshoot_pct"] = _largest(m.overshoot_pct for m in per_joint.values())
+    row["settling_time_s"] = _largest(m.settling_time_s for m in per_joint.values()) if settled else None
     row["rise_time_s"] = _largest(m.rise_time_s for m in per_joint.values())
     row["iae"] = _number(sum(m.iae for m in per_joint.values()))
-    row["steady_state_error"] = (_number(max(abs(m.steady_state_error) for m in per_joint.values())) if settled else None)
+    row["steady_state_error"] = _largest(abs(m.steady_state_error) for m in per_joint.values()) if settled else None
     row["disturbance_peak"] = _largest(abs(m.disturbance_peak) for m in per_joint.values())
     row["recovery_time_s"] = _largest(m.recovery_time_s for m in per_joint.values())
     row["settled"] = settled

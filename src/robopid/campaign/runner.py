@@ -319,7 +319,7 @@ def _keep_traces(campaign, points, table: RunTable, pool) -> dict:
     """Run again, with their signals kept, the runs ``[traces]`` selects (the worst ``keep_worst``
     finished runs by its metric, and the first diverged one); write ``traces/NNNN-label.csv``.
     A run's signals depend on its job only, so they are those of the run in the table.
-    Returns {index: Results}."""
+    Returns {index: Results} in the order of ``select_traces`` (worst first)."""
     from robopid.cosim.recorders import Results
     from robopid.results import write_results_csv
     from robopid.untrusted import safe_path_component
@@ -343,7 +343,7 @@ def _keep_traces(campaign, points, table: RunTable, pool) -> dict:
         if index in found:
             label = by_index[index].label
             write_results_csv(folder / f"{index:04d}-{safe_path_component(label, 'run')}.csv", [(label, found[index])])
-    return found
+    return {index: found[index] for index in chosen if index in found}  # worst first, not in finishing order
 
 
 def select_traces(rows: dict, by: str, keep_worst: int) -> list[int]:

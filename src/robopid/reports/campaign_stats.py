@@ -11,7 +11,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["MAP_METRICS", "cell_grid", "percentiles", "unstable_fraction", "grid_point_label", "value_of"]
+__all__ = ["MAP_METRICS", "cell_grid", "percentiles", "unstable_fraction", "grid_point_label", "value_of",
+           "axis_value_key", "axis_value_text"]
 
 #: The mapped metrics, their label and unit.
 MAP_METRICS = {
@@ -75,8 +76,27 @@ def unstable_fraction(rows: Sequence[Mapping], confidence: float = 0.95) -> tupl
     return k, n, k / n, (float(ci.low), float(ci.high))
 
 
+def axis_value_key(value) -> tuple:
+    """Sort key of a grid axis value: one number, or one per element (a tuple, or the table's
+    space-separated cell after ``--resume``); None sorts last."""
+    if value is None:
+        return (math.inf,)
+    if isinstance(value, (list, tuple)):
+        return tuple(float(v) for v in value)
+    if isinstance(value, str):
+        return tuple(float(v) for v in value.split())
+    return (float(value),)
+
+
+def axis_value_text(value) -> str:
+    """A grid axis value for a label: ``1.25``, or ``[1, 1.25, 1]`` for one value per element."""
+    numbers = axis_value_key(value)
+    text = ", ".join(f"{v:g}" for v in numbers)
+    return text if len(numbers) == 1 and not isinstance(value, (list, tuple)) else f"[{text}]"
+
+
 def grid_point_label(row: Mapping, axis_names: Sequence[str]) -> str:
     """``name = value, ...`` of a row's grid axes ("all runs" when there are none)."""
     if not axis_names:
         return "all runs"
-    return ", ".join(f"{name.split('.')[-1]} = {float(row[name]):g}" for name in axis_names)
+    return ", ".join(f"{name.split('.')[-1]} = {axis_value_text(row[name])}" for name in axis_names)

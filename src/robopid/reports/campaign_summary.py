@@ -7,7 +7,7 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from .campaign_stats import MAP_METRICS, grid_point_label, percentiles, unstable_fraction
+from .campaign_stats import MAP_METRICS, axis_value_key, grid_point_label, percentiles, unstable_fraction
 
 __all__ = ["campaign_summary"]
 
@@ -53,7 +53,7 @@ def _grid_table(rows, axis_names) -> list[str]:
     head = "| " + " | ".join(axis_names) + " | runs | worst overshoot (%) | worst settling (s) | worst IAE (rad·s) " \
            "| peak |τ| (N·m) | Ms sampled | unstable |"
     lines = [head, "|" + "---|" * (len(axis_names) + 7)]
-    for key in sorted(groups, key=lambda k: tuple(float(v) if v is not None else math.inf for v in k)):
+    for key in sorted(groups, key=lambda k: tuple(axis_value_key(v) for v in k)):
         cell = groups[key]
         done = [r for r in cell if r.get("status") == "done"]
 

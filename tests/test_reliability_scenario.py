@@ -616,8 +616,7 @@ def test_an_ssp_run_failing_in_its_variant_process_keeps_the_rows_and_says_why(t
     master refusing the run (memory limit) in that process: exit 2, bad input. No temp folder left."""
     path = write(tmp_path, toy, [("midrun", {"plant.fail_at_s": 0.5})])
     archive = tmp_path / "midrun.ssp"
-    exported = subprocess.run([sys.executable, "-m", "robopid.cli", "export-ssp", str(path), str(archive)],
-                              capture_output=True, text=True)
+    exported = run_process([sys.executable, "-m", "robopid.cli", "export-ssp", path, archive], timeout=300)
     assert exported.returncode == 0, exported.stderr
     scratch = tmp_path / "tmp"
     scratch.mkdir()

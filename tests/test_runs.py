@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_reliability_scenario import _children_of_run, robopid_run, variants_in, write
+from test_reliability_scenario import _children_of_run, _fmus_loaded, robopid_run, variants_in, write
 
 from robopid.runs import EXIT_UNSTABLE, run_scenario
 from robopid.scenario import ScenarioError
@@ -54,7 +54,7 @@ def test_parallel_interrupt_stops_every_running_variant_and_resume_completes(toy
         # a done, slow1 and slow2 both stepping (two workers): each variant process has extracted
         # its FMUs into its own folder (on a loaded machine its imports alone can take seconds)
         while time.monotonic() < deadline and not (len(_children_of_run(scratch)) >= 2 and (out / "variants").is_dir()
-                                                   and len(list(scratch.glob("robopid-variant-*/robopid_*"))) >= 4):
+                                                   and _fmus_loaded(scratch, 4)):
             time.sleep(0.05)
         time.sleep(0.5)
         assert len(_children_of_run(scratch)) == 2, "two variant processes should be running"
